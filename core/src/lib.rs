@@ -1,0 +1,19 @@
+#![no_std]
+#![doc = include_str!("../README.md")]
+#![warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+pub mod background;
+pub mod detect;
+pub mod flow;
+pub mod geometry;
+pub mod image;
+pub mod ingest;
+pub mod math;
+pub mod median;
+pub mod param;
+pub mod pipeline;
+pub mod preset;
+pub mod tracks;
+
+pub use pipeline::{Output, Params, Pipeline, PipelineError};
+pub use preset::{Compact, Sd, Tiny};

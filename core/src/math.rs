@@ -1,0 +1,173 @@
+//! The one door to floating-point functions.
+//!
+//! Every transcendental or rounding function the core uses goes through here, backed by
+//! `libm`, so the core computes bit-identical results on the host (where `std` would
+//! otherwise supply platform implementations) and on bare-metal targets. `clippy.toml`
+//! forbids the inherent `f32` methods to keep it that way.
+//!
+//! Fast approximations (from `micromath`) live behind names starting with `fast_`, each
+//! with its error bound stated and tested at the end of this file.
+
+/// Square root.
+#[inline]
+pub fn sqrt(x: f32) -> f32 {
+    libm::sqrtf(x)
+}
+
+/// e^x.
+#[inline]
+pub fn exp(x: f32) -> f32 {
+    libm::expf(x)
+}
+
+/// Natural logarithm.
+#[inline]
+pub fn ln(x: f32) -> f32 {
+    libm::logf(x)
+}
+
+/// x^y.
+#[inline]
+pub fn powf(x: f32, y: f32) -> f32 {
+    libm::powf(x, y)
+}
+
+/// Sine (radians).
+#[inline]
+pub fn sin(x: f32) -> f32 {
+    libm::sinf(x)
+}
+
+/// Cosine (radians).
+#[inline]
+pub fn cos(x: f32) -> f32 {
+    libm::cosf(x)
+}
+
+/// Sine and cosine (radians) at once.
+#[inline]
+pub fn sin_cos(x: f32) -> (f32, f32) {
+    libm::sincosf(x)
+}
+
+/// Four-quadrant arctangent of y/x, in (−π, π].
+#[inline]
+pub fn atan2(y: f32, x: f32) -> f32 {
+    libm::atan2f(y, x)
+}
+
+/// sqrt(x² + y²) without undue overflow.
+#[inline]
+pub fn hypot(x: f32, y: f32) -> f32 {
+    libm::hypotf(x, y)
+}
+
+/// Largest integer ≤ x.
+#[inline]
+pub fn floor(x: f32) -> f32 {
+    libm::floorf(x)
+}
+
+/// Smallest integer ≥ x.
+#[inline]
+pub fn ceil(x: f32) -> f32 {
+    libm::ceilf(x)
+}
+
+/// Nearest integer, halves away from zero.
+#[inline]
+pub fn round(x: f32) -> f32 {
+    libm::roundf(x)
+}
+
+/// |x|.
+#[inline]
+pub fn abs(x: f32) -> f32 {
+    libm::fabsf(x)
+}
+
+/// Euclidean remainder: the r in [0, m) with x = q·m + r (for m > 0, finite x).
+#[inline]
+pub fn rem_euclid(x: f32, m: f32) -> f32 {
+    let r = libm::fmodf(x, m);
+    if r < 0.0 {
+        // r + m can round up to exactly m for tiny negative r.
+        let s = r + m;
+        if s >= m {
+            0.0
+        } else {
+            s
+        }
+    } else {
+        r
+    }
+}
+
+/// Wraps an angle (radians) into [0, 2π).
+#[inline]
+pub fn wrap_two_pi(a: f32) -> f32 {
+    rem_euclid(a, core::f32::consts::TAU)
+}
+
+/// Wraps an angle (radians) into [−π, π).
+#[inline]
+pub fn wrap_pi(a: f32) -> f32 {
+    rem_euclid(a + core::f32::consts::PI, core::f32::consts::TAU) - core::f32::consts::PI
+}
+
+/// Fast e^x from `micromath`. Relative error below 4e-3 over [−20, 0] (tested), which is
+/// harmless where it only ranks particle weights; not for anything that is reported.
+#[inline]
+pub fn fast_exp(x: f32) -> f32 {
+    micromath::F32(x).exp().0
+}
+
+/// Clamps `x` into `[lo, hi]`; NaN maps to `lo`.
+#[inline]
+pub fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
+    if x >= lo {
+        if x <= hi {
+            x
+        } else {
+            hi
+        }
+    } else {
+        lo
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_exp_relative_error_is_within_bound_on_weight_range() {
+        let mut x = -20.0f32;
+        while x <= 0.0 {
+            let e = exp(x);
+            let f = fast_exp(x);
+            assert!(abs(f - e) <= 4e-3 * e, "x={x} exp={e} fast={f}");
+            x += 0.01;
+        }
+    }
+
+    #[test]
+    fn rem_euclid_stays_in_range_for_tiny_negative() {
+        let r = rem_euclid(-1e-9, core::f32::consts::TAU);
+        assert!((0.0..core::f32::consts::TAU).contains(&r));
+        assert_eq!(rem_euclid(7.0, 3.0), 1.0);
+        assert_eq!(rem_euclid(-1.0, 3.0), 2.0);
+    }
+
+    #[test]
+    fn wrap_pi_maps_three_pi_halves_to_minus_half_pi() {
+        let w = wrap_pi(1.5 * core::f32::consts::PI);
+        assert!(abs(w + 0.5 * core::f32::consts::PI) < 1e-5);
+    }
+
+    #[test]
+    fn clamp_sends_nan_to_low_bound() {
+        assert_eq!(clamp(f32::NAN, 0.0, 1.0), 0.0);
+        assert_eq!(clamp(2.0, 0.0, 1.0), 1.0);
+    }
+}

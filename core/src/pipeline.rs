@@ -1,0 +1,484 @@
+//! The whole pipeline, one call per frame (thesis Algorithm 7, SPEC §2–3).
+//!
+//! [`Pipeline`] owns every buffer; its shape (maximum frame size `W`×`H` with
+//! `PIX = W·H`, median window `T`, scratch words `SCR`) is in the type, the values
+//! ([`Params`]) at runtime. Build one with [`Pipeline::new`] (a `const fn`, so it can
+//! initialise a `static`), then call [`Pipeline::step`] per frame and read
+//! [`Pipeline::output`]. See [`crate::preset`] for the named shapes.
+//!
+//! Work per frame is bounded by the shape alone: each stage is a fixed number of passes
+//! over at most `PIX` pixels plus work bounded by the capacities (`D_MAX` detections,
+//! `M_MAX` trackers of `N_PARTICLES` particles), whatever the pixels contain.
+
+use crate::background::{Background, BackgroundError, BackgroundParams};
+use crate::detect::{self, DetectCounters, DetectParams, Detections};
+use crate::flow::{self, Flow, FlowParams, Motion};
+use crate::image::ImageView;
+use crate::ingest::{self, Frame, IngestError, IngestParams};
+use crate::median::{MedianParams, TemporalMedian};
+use crate::param::{FieldInfo, ParamError, Tunable};
+use crate::tracks::{TrackCounters, TrackParams, TrackPool, Tracks};
+
+/// Every runtime parameter of the pipeline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    /// Crop, de-interlace, downscale.
+    pub ingest: IngestParams,
+    /// Temporal median window.
+    pub median: MedianParams,
+    /// Background subtraction.
+    pub background: BackgroundParams,
+    /// Motion estimation.
+    pub flow: FlowParams,
+    /// Line detection.
+    pub detect: DetectParams,
+    /// Tracking.
+    pub track: TrackParams,
+    /// Seed of every random stream.
+    pub seed: u64,
+}
+
+impl Params {
+    /// The documented defaults (thesis values where it gives them).
+    pub const DEFAULT: Self = Self {
+        ingest: IngestParams::DEFAULT,
+        median: MedianParams::DEFAULT,
+        background: BackgroundParams::DEFAULT,
+        flow: FlowParams::DEFAULT,
+        detect: DetectParams::DEFAULT,
+        track: TrackParams::DEFAULT,
+        seed: 0,
+    };
+
+    /// The sections and their field tables, in configuration-file order.
+    pub const SECTIONS: &'static [(&'static str, &'static [FieldInfo])] = &[
+        (IngestParams::SECTION, IngestParams::FIELDS),
+        (MedianParams::SECTION, MedianParams::FIELDS),
+        (BackgroundParams::SECTION, BackgroundParams::FIELDS),
+        (FlowParams::SECTION, FlowParams::FIELDS),
+        (DetectParams::SECTION, DetectParams::FIELDS),
+        (TrackParams::SECTION, TrackParams::FIELDS),
+    ];
+
+    /// Reads `section.field`.
+    pub fn get(&self, section: &str, name: &str) -> Option<f64> {
+        match section {
+            IngestParams::SECTION => self.ingest.get(name),
+            MedianParams::SECTION => self.median.get(name),
+            BackgroundParams::SECTION => self.background.get(name),
+            FlowParams::SECTION => self.flow.get(name),
+            DetectParams::SECTION => self.detect.get(name),
+            TrackParams::SECTION => self.track.get(name),
+            _ => None,
+        }
+    }
+
+    /// Sets `section.field` after checking its range.
+    pub fn set(&mut self, section: &str, name: &str, value: f64) -> Result<(), ParamError> {
+        match section {
+            IngestParams::SECTION => self.ingest.set(name, value),
+            MedianParams::SECTION => self.median.set(name, value),
+            BackgroundParams::SECTION => self.background.set(name, value),
+            FlowParams::SECTION => self.flow.set(name, value),
+            DetectParams::SECTION => self.detect.set(name, value),
+            TrackParams::SECTION => self.track.set(name, value),
+            _ => Err(ParamError::Unknown),
+        }
+    }
+
+    /// Checks every section, and `median.t` against the capacity `t_max`.
+    pub fn validate(&self, t_max: usize) -> Result<(), ParamError> {
+        self.ingest.validate()?;
+        self.median.validate()?;
+        if self.median.t > t_max {
+            return Err(ParamError::OutOfRange {
+                field: "t",
+                value: self.median.t as f64,
+                min: 1.0,
+                max: t_max as f64,
+            });
+        }
+        self.background.validate()?;
+        self.flow.validate()?;
+        self.detect.validate()?;
+        self.track.validate()
+    }
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// Errors of [`Pipeline::step`] and friends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum PipelineError {
+    /// The frame could not be ingested (size, crop, buffer).
+    Ingest(IngestError),
+    /// A parameter is invalid.
+    Param(ParamError),
+    /// A background frame could not be learned.
+    Background(BackgroundError),
+}
+
+impl core::fmt::Display for PipelineError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            PipelineError::Ingest(e) => write!(f, "{e}"),
+            PipelineError::Param(e) => write!(f, "{e}"),
+            PipelineError::Background(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl core::error::Error for PipelineError {}
+
+impl From<IngestError> for PipelineError {
+    fn from(e: IngestError) -> Self {
+        PipelineError::Ingest(e)
+    }
+}
+impl From<ParamError> for PipelineError {
+    fn from(e: ParamError) -> Self {
+        PipelineError::Param(e)
+    }
+}
+impl From<BackgroundError> for PipelineError {
+    fn from(e: BackgroundError) -> Self {
+        PipelineError::Background(e)
+    }
+}
+
+/// Per-frame counters; cumulative totals are in [`Pipeline::totals`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counters {
+    /// Frames processed (cumulative in totals; 1 per frame).
+    pub frames: u32,
+    /// Frames without a motion estimate.
+    pub no_motion: u32,
+    /// Detector counters.
+    pub detect: DetectCounters,
+    /// Tracker counters.
+    pub track: TrackCounters,
+}
+
+impl Counters {
+    fn add(&mut self, o: &Counters) {
+        self.frames = self.frames.saturating_add(o.frames);
+        self.no_motion = self.no_motion.saturating_add(o.no_motion);
+        self.detect.candidates = self.detect.candidates.saturating_add(o.detect.candidates);
+        self.detect.dropped = self.detect.dropped.saturating_add(o.detect.dropped);
+        self.track.spawned = self.track.spawned.saturating_add(o.track.spawned);
+        self.track.removed = self.track.removed.saturating_add(o.track.removed);
+        self.track.merged = self.track.merged.saturating_add(o.track.merged);
+        self.track.pool_full = self.track.pool_full.saturating_add(o.track.pool_full);
+    }
+}
+
+/// What one frame produced, borrowed from the pipeline.
+#[derive(Debug, Clone)]
+pub struct Output {
+    /// Frame index (from 0).
+    pub frame: u64,
+    /// Working-frame width.
+    pub width: usize,
+    /// Working-frame height.
+    pub height: usize,
+    /// Tracks with stable ids.
+    pub tracks: Tracks,
+    /// Detections.
+    pub detections: Detections,
+    /// Motion from the previous frame.
+    pub motion: Motion,
+    /// This frame's counters.
+    pub counters: Counters,
+}
+
+impl Counters {
+    /// All zero.
+    pub const ZERO: Self = Self {
+        frames: 0,
+        no_motion: 0,
+        detect: DetectCounters::ZERO,
+        track: TrackCounters::ZERO,
+    };
+}
+
+impl Output {
+    const EMPTY: Self = Self {
+        frame: 0,
+        width: 0,
+        height: 0,
+        tracks: heapless::Vec::new(),
+        detections: heapless::Vec::new(),
+        motion: Motion::NONE,
+        counters: Counters::ZERO,
+    };
+}
+
+/// The per-frame scratch arena, shared by stages that run one after another.
+pub struct Scratch<const PIX: usize, const SCR: usize> {
+    /// Word scratch (flow pyramids, Canny gradients and edge stack, Hough accumulator).
+    pub words: [u32; SCR],
+    /// Byte scratch (edge map).
+    pub bytes: [u8; PIX],
+}
+
+impl<const PIX: usize, const SCR: usize> Scratch<PIX, SCR> {
+    const fn new() -> Self {
+        Self {
+            words: [0; SCR],
+            bytes: [0; PIX],
+        }
+    }
+}
+
+/// The whole pipeline state for frames up to `W`×`H` (`PIX = W·H`), median window
+/// up to `T`, and `SCR` scratch words.
+pub struct Pipeline<
+    const W: usize,
+    const H: usize,
+    const PIX: usize,
+    const T: usize,
+    const SCR: usize,
+> {
+    params: Params,
+    median: TemporalMedian<PIX, T>,
+    background: Background<PIX>,
+    /// The current preprocessed frame.
+    cur: [u8; PIX],
+    /// The previous preprocessed frame (for motion).
+    prev: [u8; PIX],
+    has_prev: bool,
+    scratch: Scratch<PIX, SCR>,
+    flow: Flow,
+    tracks: TrackPool,
+    output: Output,
+    totals: Counters,
+    frame: u64,
+}
+
+impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR: usize>
+    Pipeline<W, H, PIX, T, SCR>
+{
+    const CHECK: () = {
+        assert!(PIX == W * H, "PIX must equal W * H");
+        assert!(W >= 8 && H >= 8, "frames of at least 8x8");
+        assert!(T >= 1, "T_MAX >= 1");
+        assert!(
+            SCR >= flow::scratch_words(W, H),
+            "SCR too small for the flow stage"
+        );
+        assert!(
+            SCR >= detect::scratch_words(W, H),
+            "SCR too small for the detector"
+        );
+    };
+
+    /// Maximum working width.
+    pub const MAX_WIDTH: usize = W;
+    /// Maximum working height.
+    pub const MAX_HEIGHT: usize = H;
+    /// Median window capacity.
+    pub const T_MAX: usize = T;
+
+    /// A pipeline with default parameters and no background; a `const fn`, so
+    /// `static mut`-free embedded code can place it in a `static` cell.
+    pub const fn new() -> Self {
+        #[allow(clippy::let_unit_value)]
+        let _ = Self::CHECK;
+        Self {
+            params: Params::DEFAULT,
+            median: TemporalMedian::new(),
+            background: Background::new(),
+            cur: [0; PIX],
+            prev: [0; PIX],
+            has_prev: false,
+            scratch: Scratch::new(),
+            flow: Flow::new(),
+            tracks: TrackPool::new(),
+            output: Output::EMPTY,
+            totals: Counters::ZERO,
+            frame: 0,
+        }
+    }
+
+    /// Current parameters.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Replaces the parameters (validated first; nothing changes on error). Thresholds,
+    /// `t` and the background settings take effect from the next frame; a changed
+    /// ingest geometry restarts the median and motion history.
+    pub fn set_params(&mut self, p: Params) -> Result<(), PipelineError> {
+        p.validate(T)?;
+        if p.ingest != self.params.ingest {
+            self.median.reset();
+            self.has_prev = false;
+        }
+        self.params = p;
+        Ok(())
+    }
+
+    /// Sets one parameter by `section` and `name`.
+    pub fn set(&mut self, section: &str, name: &str, value: f64) -> Result<(), PipelineError> {
+        let mut p = self.params;
+        p.set(section, name, value)?;
+        self.set_params(p)
+    }
+
+    /// Forgets the background (subtraction off until frames are learned again).
+    pub fn reset_background(&mut self) {
+        self.background.reset();
+    }
+
+    /// Learns one background frame (same ingest as the clip).
+    pub fn learn_background(&mut self, frame: &Frame<'_>) -> Result<(), PipelineError> {
+        let (w, h) = ingest::ingest(frame, &self.params.ingest, &mut self.cur, W, H)?;
+        self.background.learn(&self.cur[..w * h])?;
+        Ok(())
+    }
+
+    /// The learned background.
+    pub fn background(&self) -> &Background<PIX> {
+        &self.background
+    }
+
+    /// Forgets every frame, track and counter (parameters and background are kept).
+    pub fn reset(&mut self) {
+        self.median.reset();
+        self.has_prev = false;
+        self.flow = Flow::new();
+        self.tracks.reset();
+        self.output = Output::EMPTY;
+        self.totals = Counters::ZERO;
+        self.frame = 0;
+    }
+
+    /// Processes one frame: ingest → median → background → motion → detection →
+    /// tracking. On error the state is unchanged except that a frame-size change
+    /// restarts the history.
+    pub fn step(&mut self, frame: &Frame<'_>) -> Result<&Output, PipelineError> {
+        let p = self.params;
+        // 1. ingest straight into the median ring's next slot
+        let (w, h) = ingest::ingest(frame, &p.ingest, self.median.next_slot(), W, H)?;
+        let n = w * h;
+        if n != self.output.width * self.output.height || w != self.output.width {
+            self.has_prev = false;
+        }
+        self.median.commit(n);
+        // 2. temporal median
+        self.median
+            .median_into(p.median.t, &mut self.scratch.bytes[..n]);
+        // 3. background subtraction
+        self.background
+            .subtract(&self.scratch.bytes[..n], &mut self.cur[..n], &p.background);
+        let mut counters = Counters {
+            frames: 1,
+            ..Counters::default()
+        };
+        // 4. motion
+        let motion = if self.has_prev {
+            match (
+                ImageView::new(&self.prev[..n], w, h),
+                ImageView::new(&self.cur[..n], w, h),
+            ) {
+                (Ok(a), Ok(b)) => self.flow.estimate(
+                    a,
+                    b,
+                    &p.flow,
+                    &mut self.scratch.words,
+                    &mut self.scratch.bytes,
+                ),
+                _ => Motion::NONE,
+            }
+        } else {
+            Motion::NONE
+        };
+        if !motion.valid {
+            counters.no_motion = 1;
+        }
+        let out = &mut self.output;
+        out.frame = self.frame;
+        out.width = w;
+        out.height = h;
+        out.motion = motion;
+        if let Ok(img) = ImageView::new(&self.cur[..n], w, h) {
+            // 5–6. detection
+            counters.detect = detect::detect(
+                img,
+                &p.detect,
+                &mut self.scratch.words,
+                &mut self.scratch.bytes,
+                &mut out.detections,
+            );
+            // 7–9. tracking
+            counters.track = self.tracks.step(
+                img,
+                &motion,
+                &out.detections,
+                &p.track,
+                p.seed,
+                &mut out.tracks,
+            );
+        }
+        out.counters = counters;
+        self.totals.add(&counters);
+        self.prev[..n].copy_from_slice(&self.cur[..n]);
+        self.has_prev = true;
+        self.frame += 1;
+        Ok(&self.output)
+    }
+
+    /// The last frame's output.
+    pub fn output(&self) -> &Output {
+        &self.output
+    }
+
+    /// Counters summed over every frame since creation or [`reset`](Self::reset).
+    pub fn totals(&self) -> &Counters {
+        &self.totals
+    }
+
+    /// The current preprocessed (median-filtered, background-subtracted) frame.
+    pub fn preprocessed(&self) -> &[u8] {
+        &self.cur[..self.output.width * self.output.height]
+    }
+}
+
+impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR: usize> Default
+    for Pipeline<W, H, PIX, T, SCR>
+{
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::preset::Tiny;
+
+    #[test]
+    fn oversize_frame_is_an_error_and_leaves_no_output() {
+        let mut p = Tiny::new();
+        let px = [0u8; 100 * 100];
+        let e = p.step(&crate::ingest::Frame::gray(&px, 100, 100));
+        assert!(matches!(e, Err(super::PipelineError::Ingest(_))));
+        assert_eq!(p.totals().frames, 0);
+    }
+
+    #[test]
+    fn t_above_capacity_is_refused_by_name() {
+        let mut p = Tiny::new();
+        let e = p.set("median", "t", 9.0).unwrap_err();
+        assert!(matches!(
+            e,
+            super::PipelineError::Param(crate::param::ParamError::OutOfRange { field: "t", .. })
+        ));
+        p.set("median", "t", 3.0).unwrap();
+        assert_eq!(p.params().median.t, 3);
+    }
+}
