@@ -5,6 +5,7 @@
 pub mod background;
 pub mod detect;
 pub mod flow;
+pub mod gabor;
 pub mod geometry;
 pub mod image;
 pub mod ingest;
@@ -13,6 +14,7 @@ pub mod median;
 pub mod param;
 pub mod pipeline;
 pub mod preset;
+pub mod similarity;
 pub mod tracks;
 
 pub use pipeline::{Output, Params, Pipeline, PipelineError};
