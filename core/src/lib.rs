@@ -14,6 +14,7 @@ pub mod median;
 pub mod param;
 pub mod pipeline;
 pub mod preset;
+pub mod report;
 pub mod similarity;
 pub mod tracks;
 

@@ -207,7 +207,8 @@ impl Counters {
 }
 
 impl Output {
-    const EMPTY: Self = Self {
+    /// No frame yet.
+    pub const EMPTY: Self = Self {
         frame: 0,
         width: 0,
         height: 0,
