@@ -16,7 +16,12 @@
 //! size c/k converge to the median at rate 1/√k; c ≈ 8 gray levels is near the optimum
 //! 1/f(median) for sensor noise of σ ≈ 3 gray levels. The median is where as many
 //! values lie above as below: the fixed point of the sign walk. A background of only
-//! two frames uses the first. Its error against the exact median is measured in
+//! two frames uses the first.
+//!
+//! [`Pipeline::learn_background`](crate::pipeline::Pipeline::learn_background) feeds
+//! this estimator the temporal median of the last five background frames rather than
+//! the raw frame (the median ring is idle while learning), so marine snow has to hit a
+//! pixel in three of five consecutive frames to reach the estimate. Its error against the exact median is measured in
 //! `tests/background_error.rs` on real and synthetic clips and reported in
 //! `memory_budget.md`'s companion `docs/background.md`.
 //!

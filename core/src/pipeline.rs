@@ -236,6 +236,30 @@ impl<const PIX: usize, const SCR: usize> Scratch<PIX, SCR> {
     }
 }
 
+/// Bytes of each part of a [`Pipeline`]'s state (what `memory_budget.md` derives and
+/// its test checks).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Budget {
+    /// Temporal median ring.
+    pub median: usize,
+    /// Background estimate.
+    pub background: usize,
+    /// Current and previous preprocessed frames.
+    pub frames: usize,
+    /// Per-frame scratch arena.
+    pub scratch: usize,
+    /// Motion estimator state.
+    pub flow: usize,
+    /// Tracker pool.
+    pub tracks: usize,
+    /// The frame's output (tracks, detections, motion, counters).
+    pub output: usize,
+    /// Parameters, totals, frame index, background frame count, two flags.
+    pub scalars: usize,
+    /// `size_of` the whole pipeline (the parts plus alignment padding).
+    pub total: usize,
+}
+
 /// The whole pipeline state for frames up to `W`×`H` (`PIX = W·H`), median window
 /// up to `T`, and `SCR` scratch words.
 pub struct Pipeline<
@@ -253,6 +277,10 @@ pub struct Pipeline<
     /// The previous preprocessed frame (for motion).
     prev: [u8; PIX],
     has_prev: bool,
+    /// Background frames went through the median ring since the last step.
+    learning: bool,
+    /// Background frames offered since the last reset.
+    bg_frames: u32,
     scratch: Scratch<PIX, SCR>,
     flow: Flow,
     tracks: TrackPool,
@@ -285,6 +313,24 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
     /// Median window capacity.
     pub const T_MAX: usize = T;
 
+    /// Bytes of each part of the state.
+    pub const BUDGET: Budget = {
+        use core::mem::size_of;
+        let scalars =
+            size_of::<Params>() + size_of::<Counters>() + size_of::<u64>() + size_of::<u32>() + 2;
+        Budget {
+            median: size_of::<TemporalMedian<PIX, T>>(),
+            background: size_of::<Background<PIX>>(),
+            frames: 2 * size_of::<[u8; PIX]>(),
+            scratch: size_of::<Scratch<PIX, SCR>>(),
+            flow: size_of::<Flow>(),
+            tracks: size_of::<TrackPool>(),
+            output: size_of::<Output>(),
+            scalars,
+            total: size_of::<Self>(),
+        }
+    };
+
     /// A pipeline with default parameters and no background; a `const fn`, so
     /// `static mut`-free embedded code can place it in a `static` cell.
     pub const fn new() -> Self {
@@ -297,6 +343,8 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
             cur: [0; PIX],
             prev: [0; PIX],
             has_prev: false,
+            learning: false,
+            bg_frames: 0,
             scratch: Scratch::new(),
             flow: Flow::new(),
             tracks: TrackPool::new(),
@@ -334,12 +382,46 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
     /// Forgets the background (subtraction off until frames are learned again).
     pub fn reset_background(&mut self) {
         self.background.reset();
+        self.bg_frames = 0;
     }
 
     /// Learns one background frame (same ingest as the clip).
+    ///
+    /// While learning, the temporal-median ring is idle, so each frame is first
+    /// median-filtered with the last `k = min(T, 5)` background frames and those
+    /// medians are what the estimator learns: marine snow must cover a pixel in three
+    /// of `k` consecutive frames to reach the estimator at all. The estimator's robust
+    /// start (median of its first three samples) takes three *disjoint* windows
+    /// (frames `0..k`, `k..2k`, `2k..3k`); from then on every frame's window median is
+    /// learned. Until `k` frames have arrived the background is the median of those so
+    /// far, so a one-frame background is that frame. The next [`step`](Self::step)
+    /// restarts the ring and motion history so the clip never mixes with background
+    /// frames.
     pub fn learn_background(&mut self, frame: &Frame<'_>) -> Result<(), PipelineError> {
-        let (w, h) = ingest::ingest(frame, &self.params.ingest, &mut self.cur, W, H)?;
-        self.background.learn(&self.cur[..w * h])?;
+        if !self.learning {
+            self.median.reset();
+            self.learning = true;
+        }
+        let (w, h) = ingest::ingest(frame, &self.params.ingest, self.median.next_slot(), W, H)?;
+        let n = w * h;
+        if self.background.len() != n {
+            self.bg_frames = 0;
+        }
+        self.median.commit(n);
+        let k: u32 = if T < 5 { T as u32 } else { 5 };
+        let i = self.bg_frames;
+        self.bg_frames = self.bg_frames.saturating_add(1);
+        let feed = i >= 3 * k - 1 || (i + 1) % k == 0 || i < k;
+        if !feed {
+            return Ok(());
+        }
+        self.median
+            .median_into(k as usize, &mut self.scratch.bytes[..n]);
+        if i < k {
+            // the background so far is the median of the frames so far
+            self.background.reset();
+        }
+        self.background.learn(&self.scratch.bytes[..n])?;
         Ok(())
     }
 
@@ -364,6 +446,11 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
     /// restarts the history.
     pub fn step(&mut self, frame: &Frame<'_>) -> Result<&Output, PipelineError> {
         let p = self.params;
+        if self.learning {
+            self.median.reset();
+            self.has_prev = false;
+            self.learning = false;
+        }
         // 1. ingest straight into the median ring's next slot
         let (w, h) = ingest::ingest(frame, &p.ingest, self.median.next_slot(), W, H)?;
         let n = w * h;
