@@ -1,21 +1,622 @@
-//! Gabor edge strength of a segment, and the modified Gabor (SPEC §3.6, thesis §3.2.4,
+//! Gabor edge strength G of a segment, and the modified Gabor (SPEC §3.6, thesis §3.2.4,
 //! eq. 3.2, Algorithm 5).
 //!
-//! STUB: the interface is fixed by the foundation; the filters land with the
-//! line-detector issue.
+//! **The filter.** An odd-symmetric Gabor filter (eq. 3.2 with phase ψ = −π/2) centred on
+//! the segment and oriented along it, evaluated only at the segment: a dot product over
+//! its support, never a full-image convolution. In the segment's frame (u along
+//! d = (cos θ, sin θ) from the centre, v along the bright-side normal
+//! n = (−sin θ, cos θ), see [`crate::geometry`]) the kernel is separable,
+//! k(u, v) = a(u) · h(v):
+//!
+//! - along: a Gaussian envelope a(u) = exp(−u² / 2σu²) with σu = L/4 (the segment's ends
+//!   at ±2σu), sampled at [`N_ALONG`] points evenly spread over the segment — the
+//!   filter's length is proportional to the segment's;
+//! - across: h(v) = exp(−v² / 2σv²) · sin(2π v / λ), odd, sampled at v = ±j·s
+//!   (j = 1..=[`N_ACROSS`]) with σv = 1.5 s and λ = 12 s (monotone over the support, so a
+//!   thin bar of the opposite polarity beyond the support does not leak in). The step
+//!   s = clamp(`width_per_length` · L, `min_step`, `max_step`): the width is proportional
+//!   to the length as in the thesis, bounded so short segments keep ±3 px and long ones
+//!   at most ±6 px (a 340x185 frame's bars are often thinner than 12 px).
+//!
+//! Because the taps come in ± pairs, the response is Σ a_i h_j (I(p_i + v_j n) −
+//! I(p_i − v_j n)): a constant offset (background subtraction adds 128) cancels exactly.
+//! It is divided by Σ a_i h_j, the response to an ideal unit step, so **an ideal step edge
+//! of contrast c (image / 255) gives G = c**, positive when the bright side is on n's side.
+//! The thesis's `gamma_detect` = 0.02 is on that scale.
+//!
+//! **Modified Gabor** (Algorithm 5): k smaller filters of the same shape, each covering
+//! 1/k of the segment ([`M_PER_FILTER`] taps along each, the same across profile as the
+//! full filter, so together they rebuild its shape as in the thesis's figure 3.5), give
+//! r(i); g(i) = r(i) / R with R the full filter's response, and the result is the
+//! `percentile`-th percentile of g (MATLAB `prctile` convention, as the thesis ran):
+//! ≈ 1 for a long uniform edge, low for a snow blob that lights one small filter.
+//! Beyond the thesis: when R < `min_strength` (default 0.01, half the thesis's
+//! γdetect) the ratio is noise over noise, so the modified strength is 0.
+//!
+//! **Sampling and accuracy.** Taps are bilinear samples of the u8 image with coordinates
+//! clamped into the frame (replicated border). On an area-sampled (anti-aliased) ideal
+//! step, bilinear interpolation blurs the edge by at most ±1.5 px; with the innermost
+//! taps at ±s ≥ 1 px this costs at most ≈4% of c (tested: |G − c| ≤ 0.06 c over
+//! lengths 12–200 px, angles 0–360°, sub-pixel offsets, and an offset of 128).
+//!
+//! **Cost.** [`strength`] reads 2·[`N_ALONG`]·[`N_ACROSS`] = 96 pixels (×4 for bilinear)
+//! whatever the segment's length: O(support), no transcendental function per call (the
+//! taps are constant tables, checked against their formulas in the tests).
+//! [`modified_strength`] reads 2·k·[`M_PER_FILTER`]·[`N_ACROSS`] more (216 for k = 9).
 
 use crate::geometry::Line;
 use crate::image::ImageView;
+use crate::math;
+use crate::param::{field, FieldInfo, ParamError, Tunable};
 
-/// Gabor strength G of `line` in `img`: ≈ c for an ideal step edge of contrast c (0..1),
-/// positive when the bright side is on the side of the bright-side normal.
-pub fn strength(_img: ImageView<'_, u8>, _line: &Line) -> f32 {
-    0.0
+/// Taps along the full filter.
+pub const N_ALONG: usize = 16;
+/// Tap pairs across the edge (v = ±s, ±2s, ±3s).
+pub const N_ACROSS: usize = 3;
+/// Taps along each small filter of the modified Gabor.
+pub const M_PER_FILTER: usize = 4;
+/// Largest number of small filters `k`.
+pub const K_MAX: usize = 16;
+
+/// a(u) = exp(−8 t²), t = (i + ½)/N_ALONG − ½: the Gaussian σu = L/4 at the taps.
+const ALONG: [f32; N_ALONG] = [
+    0.1724216, 0.2670518, 0.3885581, 0.531096, 0.6819408, 0.8225776, 0.9321025, 0.9922179,
+    0.9922179, 0.9321025, 0.8225776, 0.6819408, 0.531096, 0.3885581, 0.2670518, 0.1724216,
+];
+/// The same envelope over one small filter's M_PER_FILTER taps.
+const ALONG_SMALL: [f32; M_PER_FILTER] = [0.3246525, 0.8824969, 0.8824969, 0.3246525];
+/// h(j s) = exp(−j² / 4.5) · sin(2π j / 12), j = 1..=N_ACROSS.
+const ACROSS: [f32; N_ACROSS] = [0.4003687, 0.3560337, 0.1353353];
+
+/// Shape of the filters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaborParams {
+    /// Tap spacing across the edge per unit of segment length (width ∝ length).
+    pub width_per_length: f32,
+    /// Smallest tap spacing across the edge (px).
+    pub min_step: f32,
+    /// Largest tap spacing across the edge (px).
+    pub max_step: f32,
+    /// Number k of small filters of the modified Gabor.
+    pub k: usize,
+    /// Percentile of g(i) returned by the modified Gabor (thesis: 70).
+    pub percentile: f32,
+    /// Full-filter response below which the modified Gabor returns 0.
+    pub min_strength: f32,
 }
 
-/// Modified Gabor strength (Algorithm 5): the 70th percentile of k small filters'
-/// responses along the line divided by the full filter's response (≈ 1 for a long
-/// uniform edge, low for a snow blob).
-pub fn modified_strength(_img: ImageView<'_, u8>, _line: &Line) -> f32 {
-    0.0
+impl GaborParams {
+    /// Defaults (thesis: k = 9 filters in its figure 3.5, 70th percentile).
+    pub const DEFAULT: Self = Self {
+        width_per_length: 0.02,
+        min_step: 1.0,
+        max_step: 2.0,
+        k: 9,
+        percentile: 70.0,
+        min_strength: 0.01,
+    };
+}
+
+impl Default for GaborParams {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+impl Tunable for GaborParams {
+    const SECTION: &'static str = "gabor";
+    const FIELDS: &'static [FieldInfo] = &[
+        field(
+            "width_per_length",
+            "Gabor tap spacing across the edge per px of segment length",
+            0.0,
+            1.0,
+            false,
+        ),
+        field(
+            "min_step",
+            "smallest Gabor tap spacing across the edge (px)",
+            0.5,
+            8.0,
+            false,
+        ),
+        field(
+            "max_step",
+            "largest Gabor tap spacing across the edge (px)",
+            0.5,
+            8.0,
+            false,
+        ),
+        field(
+            "k",
+            "number of small filters of the modified Gabor",
+            2.0,
+            K_MAX as f64,
+            true,
+        ),
+        field(
+            "percentile",
+            "percentile of the small filters' ratios returned by the modified Gabor",
+            0.0,
+            100.0,
+            false,
+        ),
+        field(
+            "min_strength",
+            "full-filter response below which the modified Gabor is 0 (contrast)",
+            0.0,
+            1.0,
+            false,
+        ),
+    ];
+    fn get(&self, name: &str) -> Option<f64> {
+        Some(match name {
+            "width_per_length" => self.width_per_length as f64,
+            "min_step" => self.min_step as f64,
+            "max_step" => self.max_step as f64,
+            "k" => self.k as f64,
+            "percentile" => self.percentile as f64,
+            "min_strength" => self.min_strength as f64,
+            _ => return None,
+        })
+    }
+    fn set_unchecked(&mut self, name: &str, value: f64) {
+        match name {
+            "width_per_length" => self.width_per_length = value as f32,
+            "min_step" => self.min_step = value as f32,
+            "max_step" => self.max_step = value as f32,
+            "k" => self.k = value as usize,
+            "percentile" => self.percentile = value as f32,
+            "min_strength" => self.min_strength = value as f32,
+            _ => {}
+        }
+    }
+    fn validate_rules(&self) -> Result<(), ParamError> {
+        if self.min_step > self.max_step {
+            return Err(ParamError::Inconsistent {
+                field: "min_step",
+                rule: "min_step must not exceed max_step",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Bilinear sample at (x, y), coordinates clamped into the frame.
+#[inline]
+fn sample(data: &[u8], w: usize, h: usize, x: f32, y: f32) -> f32 {
+    let xm = (w - 1) as f32;
+    let ym = (h - 1) as f32;
+    let x = math::clamp(x, 0.0, xm);
+    let y = math::clamp(y, 0.0, ym);
+    // x, y ≥ 0, so truncation is floor
+    let xi = x as usize;
+    let yi = y as usize;
+    let fx = x - xi as f32;
+    let fy = y - yi as f32;
+    let x1 = if xi + 1 < w { xi + 1 } else { xi };
+    let y1 = if yi + 1 < h { yi + 1 } else { yi };
+    let r0 = yi * w;
+    let r1 = y1 * w;
+    let px = |i: usize| data.get(i).copied().unwrap_or(0) as f32;
+    let a = px(r0 + xi);
+    let b = px(r0 + x1);
+    let c = px(r1 + xi);
+    let d = px(r1 + x1);
+    let top = a + fx * (b - a);
+    let bot = c + fx * (d - c);
+    top + fy * (bot - top)
+}
+
+/// The segment's geometry as the filters need it.
+struct Frame {
+    /// p1
+    x1: f32,
+    y1: f32,
+    /// p2 − p1
+    dx: f32,
+    dy: f32,
+    /// Across-edge tap offsets n·j·s, j = 1..=N_ACROSS.
+    off: [(f32, f32); N_ACROSS],
+}
+
+impl Frame {
+    fn new(line: &Line, p: &GaborParams) -> Option<Self> {
+        if !line.is_finite() {
+            return None;
+        }
+        let len = line.length();
+        if !len.is_finite() || len <= 1e-3 {
+            return None;
+        }
+        let dx = line.x2 - line.x1;
+        let dy = line.y2 - line.y1;
+        let s = math::clamp(p.width_per_length * len, p.min_step, p.max_step);
+        let (nx, ny) = (-dy / len * s, dx / len * s);
+        let mut off = [(0.0, 0.0); N_ACROSS];
+        for (j, o) in off.iter_mut().enumerate() {
+            let m = (j + 1) as f32;
+            *o = (m * nx, m * ny);
+        }
+        Some(Self {
+            x1: line.x1,
+            y1: line.y1,
+            dx,
+            dy,
+            off,
+        })
+    }
+
+    /// Σ_j h_j (I(p + v_j n) − I(p − v_j n)) at p = p1 + t (p2 − p1).
+    #[inline]
+    fn profile(&self, data: &[u8], w: usize, h: usize, t: f32) -> f32 {
+        let px = self.x1 + t * self.dx;
+        let py = self.y1 + t * self.dy;
+        let mut acc = 0.0;
+        for (&(ox, oy), &hj) in self.off.iter().zip(ACROSS.iter()) {
+            let b = sample(data, w, h, px + ox, py + oy);
+            let d = sample(data, w, h, px - ox, py - oy);
+            acc += hj * (b - d);
+        }
+        acc
+    }
+}
+
+/// Σ_j h_j: the across profile's response to a unit step.
+fn across_norm() -> f32 {
+    ACROSS.iter().sum()
+}
+
+/// Gabor strength G of `line` in `img`: ≈ c for an ideal step edge of contrast c (0..1),
+/// positive when the bright side is on the side of the bright-side normal, negative when
+/// it is on the other side; 0 for a degenerate or non-finite line.
+///
+/// ```
+/// use snowline_core::gabor::{strength, GaborParams};
+/// use snowline_core::geometry::Line;
+/// use snowline_core::image::ImageView;
+/// // 40x20, dark (10) above y = 9.5, bright (60) below
+/// let px: Vec<u8> = (0..40 * 20).map(|i| if i / 40 >= 10 { 60 } else { 10 }).collect();
+/// let img = ImageView::new(&px, 40, 20).unwrap();
+/// let p = GaborParams::DEFAULT;
+/// let g = strength(img, &Line::new(5.0, 9.5, 35.0, 9.5), &p); // left to right: n points down
+/// assert!((g - 50.0 / 255.0).abs() < 0.005);
+/// assert!((strength(img, &Line::new(35.0, 9.5, 5.0, 9.5), &p) + g).abs() < 1e-6);
+/// ```
+pub fn strength(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) -> f32 {
+    let Some(f) = Frame::new(line, params) else {
+        return 0.0;
+    };
+    let (data, w, h) = (img.data(), img.width(), img.height());
+    let mut acc = 0.0;
+    let mut norm = 0.0;
+    for (i, &a) in ALONG.iter().enumerate() {
+        let t = (i as f32 + 0.5) / N_ALONG as f32;
+        acc += a * f.profile(data, w, h, t);
+        norm += a;
+    }
+    let g = acc / (norm * across_norm() * 255.0);
+    if g.is_finite() {
+        g
+    } else {
+        0.0
+    }
+}
+
+/// Modified Gabor strength (Algorithm 5): the `percentile`-th percentile of the k small
+/// filters' responses along the line, each divided by the full filter's response R
+/// (≈ 1 for a long uniform edge, low for a snow blob). 0 when R < `min_strength`
+/// (which includes a line whose bright side is the wrong way round).
+///
+/// ```
+/// use snowline_core::gabor::{modified_strength, GaborParams};
+/// use snowline_core::geometry::Line;
+/// use snowline_core::image::ImageView;
+/// let px: Vec<u8> = (0..60 * 20).map(|i| if i / 60 >= 10 { 40 } else { 10 }).collect();
+/// let img = ImageView::new(&px, 60, 20).unwrap();
+/// let m = modified_strength(img, &Line::new(5.0, 9.5, 55.0, 9.5), &GaborParams::DEFAULT);
+/// assert!((m - 1.0).abs() < 0.01);
+/// ```
+pub fn modified_strength(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) -> f32 {
+    let big = strength(img, line, params);
+    if big.is_nan() || big < params.min_strength || big <= 0.0 {
+        return 0.0;
+    }
+    let Some(f) = Frame::new(line, params) else {
+        return 0.0;
+    };
+    let k = params.k.clamp(1, K_MAX);
+    let (data, w, h) = (img.data(), img.width(), img.height());
+    let small_norm: f32 = ALONG_SMALL.iter().sum::<f32>() * across_norm() * 255.0;
+    let taps = (k * M_PER_FILTER) as f32;
+    let mut g = [0.0f32; K_MAX];
+    for (i, gi) in g.iter_mut().take(k).enumerate() {
+        let mut acc = 0.0;
+        for (j, &a) in ALONG_SMALL.iter().enumerate() {
+            let t = ((i * M_PER_FILTER + j) as f32 + 0.5) / taps;
+            acc += a * f.profile(data, w, h, t);
+        }
+        *gi = acc / small_norm / big;
+    }
+    let out = percentile(g.get_mut(..k).unwrap_or(&mut []), params.percentile);
+    if out.is_finite() {
+        out
+    } else {
+        0.0
+    }
+}
+
+/// The `p`-th percentile of `v` (sorted in place) by MATLAB's `prctile` rule: the sorted
+/// values sit at percentiles 100 (i − ½) / n and are joined linearly, clamped at the ends.
+fn percentile(v: &mut [f32], p: f32) -> f32 {
+    // insertion sort: n ≤ K_MAX
+    for i in 1..v.len() {
+        let mut j = i;
+        while j > 0 && v.get(j - 1) > v.get(j) {
+            v.swap(j - 1, j);
+            j -= 1;
+        }
+    }
+    let n = v.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let pos = math::clamp(p / 100.0 * n as f32 - 0.5, 0.0, (n - 1) as f32);
+    let lo = pos as usize;
+    let fr = pos - lo as f32;
+    let a = v.get(lo).copied().unwrap_or(0.0);
+    let b = v.get(lo + 1).copied().unwrap_or(a);
+    a + fr * (b - a)
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::vec::Vec;
+
+    const W: usize = 220;
+    const H: usize = 220;
+
+    /// Area-sampled ideal step: `base` on the dark side, `base + contrast` on the side of
+    /// the bright-side normal of `line` (infinite), 8x8 supersampling per pixel.
+    fn step_image(line: &Line, base: f32, contrast: f32) -> Vec<u8> {
+        let th = line.theta();
+        let (s, c) = math::sin_cos(th);
+        let (nx, ny) = (-s, c);
+        let mut px = Vec::with_capacity(W * H);
+        for y in 0..H {
+            for x in 0..W {
+                let vc = (x as f32 - line.x1) * nx + (y as f32 - line.y1) * ny;
+                if math::abs(vc) > 0.75 {
+                    let val = if vc > 0.0 { base + contrast } else { base };
+                    px.push(math::round(math::clamp(val, 0.0, 255.0)) as u8);
+                    continue;
+                }
+                let mut cover = 0.0;
+                for sy in 0..8 {
+                    for sx in 0..8 {
+                        let xs = x as f32 + (sx as f32 + 0.5) / 8.0 - 0.5;
+                        let ys = y as f32 + (sy as f32 + 0.5) / 8.0 - 0.5;
+                        let v = (xs - line.x1) * nx + (ys - line.y1) * ny;
+                        if v > 0.0 {
+                            cover += 1.0;
+                        }
+                    }
+                }
+                let val = base + contrast * cover / 64.0;
+                px.push(math::round(math::clamp(val, 0.0, 255.0)) as u8);
+            }
+        }
+        px
+    }
+
+    fn seg(cx: f32, cy: f32, theta: f32, len: f32) -> Line {
+        crate::geometry::LineParams {
+            cx,
+            cy,
+            theta,
+            half_len: 0.5 * len,
+        }
+        .line()
+    }
+
+    #[test]
+    fn tap_tables_match_their_formulas() {
+        for (i, &a) in ALONG.iter().enumerate() {
+            let t = (i as f32 + 0.5) / N_ALONG as f32 - 0.5;
+            assert!(math::abs(a - math::exp(-8.0 * t * t)) < 1e-6);
+        }
+        for (i, &a) in ALONG_SMALL.iter().enumerate() {
+            let t = (i as f32 + 0.5) / M_PER_FILTER as f32 - 0.5;
+            assert!(math::abs(a - math::exp(-8.0 * t * t)) < 1e-6);
+        }
+        for (j, &hj) in ACROSS.iter().enumerate() {
+            let m = (j + 1) as f32;
+            let want = math::exp(-m * m / 4.5) * math::sin(core::f32::consts::TAU * m / 12.0);
+            assert!(math::abs(hj - want) < 1e-6);
+        }
+    }
+
+    #[test]
+    fn ideal_step_gives_its_contrast_at_lengths_angles_and_subpixel_offsets() {
+        let p = GaborParams::DEFAULT;
+        let mut worst = 0.0f32;
+        for &len in &[12.0f32, 30.0, 60.0, 120.0, 200.0] {
+            for deg in (0..360).step_by(17) {
+                for &off in &[0.0f32, 0.25, 0.5, 0.8] {
+                    let th = (deg as f32).to_radians();
+                    let l = seg(110.0 + off, 110.0 + 0.37 * off, th, len);
+                    for &(base, c) in &[(10.0f32, 25.0f32), (128.0, 51.0)] {
+                        let img = step_image(&l, base, c);
+                        let v = ImageView::new(&img, W, H).unwrap();
+                        let g = strength(v, &l, &p);
+                        let want = c / 255.0;
+                        worst = worst.max(math::abs(g - want) / want);
+                        assert!(
+                            math::abs(g - want) <= 0.06 * want,
+                            "len {len} deg {deg} off {off}: G {g} want {want}"
+                        );
+                        // reversed line: same magnitude, opposite sign
+                        let gr = strength(v, &l.reversed(), &p);
+                        assert!(math::abs(gr + g) < 1e-5);
+                    }
+                }
+            }
+        }
+        std::println!("worst relative error of G on ideal steps: {worst}");
+    }
+
+    #[test]
+    fn constant_offset_does_not_change_strength() {
+        let p = GaborParams::DEFAULT;
+        let l = seg(100.0, 90.0, 0.7, 80.0);
+        let a = step_image(&l, 0.0, 40.0);
+        let b: Vec<u8> = a.iter().map(|&x| x + 128).collect();
+        let ga = strength(ImageView::new(&a, W, H).unwrap(), &l, &p);
+        let gb = strength(ImageView::new(&b, W, H).unwrap(), &l, &p);
+        assert!(math::abs(ga - gb) < 1e-6, "{ga} {gb}");
+        let flat = [128u8; W * H];
+        let g0 = strength(ImageView::new(&flat, W, H).unwrap(), &l, &p);
+        assert_eq!(g0, 0.0);
+    }
+
+    #[test]
+    fn strength_matches_naive_filter_on_random_image() {
+        // naive: evaluate the separable kernel tap by tap with the formulas, nearest
+        // to nothing: the same bilinear sampling, weights recomputed with exp/sin.
+        let p = GaborParams::DEFAULT;
+        let mut rng = 12345u32;
+        let mut px = std::vec![0u8; W * H];
+        for v in px.iter_mut() {
+            rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
+            *v = (rng >> 24) as u8;
+        }
+        let img = ImageView::new(&px, W, H).unwrap();
+        for t in 0..20 {
+            let l = seg(
+                20.0 + 9.0 * t as f32,
+                30.0 + 7.0 * t as f32,
+                0.3 * t as f32,
+                10.0 + 8.0 * t as f32,
+            );
+            let len = l.length();
+            let (s, c) = math::sin_cos(l.theta());
+            let step = math::clamp(p.width_per_length * len, p.min_step, p.max_step);
+            let (mut acc, mut norm) = (0.0f64, 0.0f64);
+            for i in 0..N_ALONG {
+                let u = ((i as f32 + 0.5) / N_ALONG as f32 - 0.5) * len;
+                let su = len / 4.0;
+                let a = math::exp(-u * u / (2.0 * su * su));
+                let (cx, cy) = l.centre();
+                for j in 1..=N_ACROSS {
+                    let v = j as f32 * step;
+                    let sv = 1.5 * step;
+                    let hv = math::exp(-v * v / (2.0 * sv * sv))
+                        * math::sin(core::f32::consts::TAU * v / (12.0 * step));
+                    let (x, y) = (cx + u * c, cy + u * s);
+                    let b = sample(&px, W, H, x - v * s, y + v * c);
+                    let d = sample(&px, W, H, x + v * s, y - v * c);
+                    acc += (a * hv) as f64 * (b - d) as f64;
+                    norm += (a * hv) as f64;
+                }
+            }
+            let want = (acc / norm / 255.0) as f32;
+            let g = strength(img, &l, &p);
+            assert!(math::abs(g - want) < 2e-4, "{t}: {g} vs {want}");
+        }
+    }
+
+    #[test]
+    fn degenerate_and_outside_lines_are_harmless() {
+        let p = GaborParams::DEFAULT;
+        let px = [50u8; 16 * 8];
+        let img = ImageView::new(&px, 16, 8).unwrap();
+        assert_eq!(strength(img, &Line::new(3.0, 3.0, 3.0, 3.0), &p), 0.0);
+        assert_eq!(strength(img, &Line::new(f32::NAN, 3.0, 3.0, 3.0), &p), 0.0);
+        assert_eq!(strength(img, &Line::new(-1e30, 3.0, 1e30, 3.0), &p), 0.0);
+        assert_eq!(
+            strength(img, &Line::new(-500.0, -90.0, 900.0, 400.0), &p),
+            0.0
+        );
+        assert_eq!(
+            modified_strength(img, &Line::new(f32::INFINITY, 0.0, 1.0, 1.0), &p),
+            0.0
+        );
+        let one = [7u8; 1];
+        let img1 = ImageView::new(&one, 1, 1).unwrap();
+        assert_eq!(strength(img1, &Line::new(0.0, 0.0, 5.0, 5.0), &p), 0.0);
+    }
+
+    #[test]
+    fn modified_strength_is_one_on_long_uniform_edge_and_low_on_a_blob() {
+        let p = GaborParams::DEFAULT;
+        let l = seg(110.0, 110.0, 0.4, 120.0);
+        let img = step_image(&l, 20.0, 20.0);
+        let m = modified_strength(ImageView::new(&img, W, H).unwrap(), &l, &p);
+        assert!(math::abs(m - 1.0) < 0.05, "edge: {m}");
+        // a bright 8x4 blob just on the bright side of the line, on a flat background
+        let mut blob = std::vec![20u8; W * H];
+        let (cx, cy) = (110usize, 112usize);
+        for y in cy - 2..cy + 2 {
+            for x in cx - 4..cx + 4 {
+                blob[y * W + x] = 200;
+            }
+        }
+        let l = Line::new(60.0, 110.0, 160.0, 110.0);
+        let v = ImageView::new(&blob, W, H).unwrap();
+        let g = strength(v, &l, &p);
+        assert!(g > 0.02, "the plain Gabor is fooled by the blob: {g}");
+        let m = modified_strength(v, &l, &p);
+        assert!(m < 0.2, "blob: {m}");
+        // the wrong orientation has no modified strength
+        let img = step_image(&seg(110.0, 110.0, 0.4, 120.0), 20.0, 20.0);
+        let m = modified_strength(
+            ImageView::new(&img, W, H).unwrap(),
+            &seg(110.0, 110.0, 0.4, 120.0).reversed(),
+            &p,
+        );
+        assert_eq!(m, 0.0);
+    }
+
+    #[test]
+    fn modified_strength_tolerates_a_short_gap() {
+        // a long edge occluded over 1/9 of its length keeps a modified strength near 1
+        let p = GaborParams::DEFAULT;
+        let l = Line::new(20.0, 100.5, 200.0, 100.5);
+        let mut img = step_image(&l, 20.0, 30.0);
+        for y in 90..112 {
+            for x in 100..120 {
+                img[y * W + x] = 20;
+            }
+        }
+        let m = modified_strength(ImageView::new(&img, W, H).unwrap(), &l, &p);
+        assert!(m > 0.9, "{m}");
+    }
+
+    #[test]
+    fn percentile_follows_matlab_prctile() {
+        // prctile([1..9], 70) = 6.8 ; prctile([3 1 2], 50) = 2 ; prctile(x, 100) = max
+        let mut v = [9.0, 1.0, 8.0, 2.0, 7.0, 3.0, 6.0, 4.0, 5.0];
+        assert!(math::abs(percentile(&mut v, 70.0) - 6.8) < 1e-5);
+        let mut v = [3.0, 1.0, 2.0];
+        assert_eq!(percentile(&mut v, 50.0), 2.0);
+        assert_eq!(percentile(&mut v, 100.0), 3.0);
+        assert_eq!(percentile(&mut v, 0.0), 1.0);
+        assert_eq!(percentile(&mut [], 70.0), 0.0);
+    }
+
+    #[test]
+    fn params_reject_inverted_step_bounds() {
+        let mut p = GaborParams::DEFAULT;
+        assert!(p.validate().is_ok());
+        p.min_step = 3.0;
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::Inconsistent {
+                field: "min_step",
+                ..
+            })
+        ));
+    }
 }
