@@ -371,26 +371,29 @@ fn percentile(v: &mut [f32], p: f32) -> f32 {
 
 #[cfg(test)]
 mod tests {
-    extern crate std;
     use super::*;
-    use std::vec::Vec;
 
     const W: usize = 220;
     const H: usize = 220;
 
     /// Area-sampled ideal step: `base` on the dark side, `base + contrast` on the side of
     /// the bright-side normal of `line` (infinite), 8x8 supersampling per pixel.
-    fn step_image(line: &Line, base: f32, contrast: f32) -> Vec<u8> {
+    fn step_image(line: &Line, base: f32, contrast: f32) -> [u8; W * H] {
         let th = line.theta();
         let (s, c) = math::sin_cos(th);
         let (nx, ny) = (-s, c);
-        let mut px = Vec::with_capacity(W * H);
+        let mut px = [0u8; W * H];
+        let mut k = 0;
+        let mut push = |v: u8| {
+            px[k] = v;
+            k += 1;
+        };
         for y in 0..H {
             for x in 0..W {
                 let vc = (x as f32 - line.x1) * nx + (y as f32 - line.y1) * ny;
                 if math::abs(vc) > 0.75 {
                     let val = if vc > 0.0 { base + contrast } else { base };
-                    px.push(math::round(math::clamp(val, 0.0, 255.0)) as u8);
+                    push(math::round(math::clamp(val, 0.0, 255.0)) as u8);
                     continue;
                 }
                 let mut cover = 0.0;
@@ -405,7 +408,7 @@ mod tests {
                     }
                 }
                 let val = base + contrast * cover / 64.0;
-                px.push(math::round(math::clamp(val, 0.0, 255.0)) as u8);
+                push(math::round(math::clamp(val, 0.0, 255.0)) as u8);
             }
         }
         px
@@ -441,7 +444,6 @@ mod tests {
     #[test]
     fn ideal_step_gives_its_contrast_at_lengths_angles_and_subpixel_offsets() {
         let p = GaborParams::DEFAULT;
-        let mut worst = 0.0f32;
         for &len in &[12.0f32, 30.0, 60.0, 120.0, 200.0] {
             for deg in (0..360).step_by(17) {
                 for &off in &[0.0f32, 0.25, 0.5, 0.8] {
@@ -452,7 +454,6 @@ mod tests {
                         let v = ImageView::new(&img, W, H).unwrap();
                         let g = strength(v, &l, &p);
                         let want = c / 255.0;
-                        worst = worst.max(math::abs(g - want) / want);
                         assert!(
                             math::abs(g - want) <= 0.06 * want,
                             "len {len} deg {deg} off {off}: G {g} want {want}"
@@ -464,7 +465,6 @@ mod tests {
                 }
             }
         }
-        std::println!("worst relative error of G on ideal steps: {worst}");
     }
 
     #[test]
@@ -472,7 +472,8 @@ mod tests {
         let p = GaborParams::DEFAULT;
         let l = seg(100.0, 90.0, 0.7, 80.0);
         let a = step_image(&l, 0.0, 40.0);
-        let b: Vec<u8> = a.iter().map(|&x| x + 128).collect();
+        let mut b = a;
+        b.iter_mut().for_each(|x| *x += 128);
         let ga = strength(ImageView::new(&a, W, H).unwrap(), &l, &p);
         let gb = strength(ImageView::new(&b, W, H).unwrap(), &l, &p);
         assert!(math::abs(ga - gb) < 1e-6, "{ga} {gb}");
@@ -487,7 +488,7 @@ mod tests {
         // to nothing: the same bilinear sampling, weights recomputed with exp/sin.
         let p = GaborParams::DEFAULT;
         let mut rng = 12345u32;
-        let mut px = std::vec![0u8; W * H];
+        let mut px = [0u8; W * H];
         for v in px.iter_mut() {
             rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
             *v = (rng >> 24) as u8;
@@ -556,7 +557,7 @@ mod tests {
         let m = modified_strength(ImageView::new(&img, W, H).unwrap(), &l, &p);
         assert!(math::abs(m - 1.0) < 0.05, "edge: {m}");
         // a bright 8x4 blob just on the bright side of the line, on a flat background
-        let mut blob = std::vec![20u8; W * H];
+        let mut blob = [20u8; W * H];
         let (cx, cy) = (110usize, 112usize);
         for y in cy - 2..cy + 2 {
             for x in cx - 4..cx + 4 {
