@@ -18,5 +18,5 @@ pub mod report;
 pub mod similarity;
 pub mod tracks;
 
-pub use pipeline::{Output, Params, Pipeline, PipelineError};
+pub use pipeline::{Output, Params, Pipeline, PipelineError, Stage};
 pub use preset::{Compact, Sd, Tiny};

@@ -260,6 +260,22 @@ pub struct Budget {
     pub total: usize,
 }
 
+/// A point in [`Pipeline::step_probed`] right after a stage has finished. Callers that
+/// measure time or instructions per stage (the host's profiler, the Cortex-M7 firmware)
+/// read their own clock there: the core itself reads no clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Stage {
+    /// Ingest, temporal median and background subtraction (steps 1–3).
+    Preprocess,
+    /// Global affine motion (step 4).
+    Motion,
+    /// Edges, lines and Gabor strength (steps 5–6).
+    Detect,
+    /// Matching, particle filters and track management (steps 7–9).
+    Track,
+}
+
 /// The whole pipeline state for frames up to `W`×`H` (`PIX = W·H`), median window
 /// up to `T`, and `SCR` scratch words.
 pub struct Pipeline<
@@ -445,6 +461,17 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
     /// tracking. On error the state is unchanged except that a frame-size change
     /// restarts the history.
     pub fn step(&mut self, frame: &Frame<'_>) -> Result<&Output, PipelineError> {
+        self.step_probed(frame, |_| {})
+    }
+
+    /// [`step`](Self::step), calling `probe` right after each [`Stage`] finishes (in
+    /// pipeline order; none after an ingest error). The probe sees no data and cannot
+    /// change the result; with an empty closure this compiles to `step`.
+    pub fn step_probed(
+        &mut self,
+        frame: &Frame<'_>,
+        mut probe: impl FnMut(Stage),
+    ) -> Result<&Output, PipelineError> {
         let p = self.params;
         if self.learning {
             self.median.reset();
@@ -464,6 +491,7 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
         // 3. background subtraction
         self.background
             .subtract(&self.scratch.bytes[..n], &mut self.cur[..n], &p.background);
+        probe(Stage::Preprocess);
         let mut counters = Counters {
             frames: 1,
             ..Counters::default()
@@ -486,6 +514,7 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
         } else {
             Motion::NONE
         };
+        probe(Stage::Motion);
         if !motion.valid {
             counters.no_motion = 1;
         }
@@ -503,6 +532,7 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
                 &mut self.scratch.bytes,
                 &mut out.detections,
             );
+            probe(Stage::Detect);
             // 7–9. tracking
             counters.track = self.tracks.step(
                 img,
@@ -512,6 +542,7 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
                 p.seed,
                 &mut out.tracks,
             );
+            probe(Stage::Track);
         }
         out.counters = counters;
         self.totals.add(&counters);
@@ -568,5 +599,36 @@ mod tests {
         ));
         p.set("median", "t", 3.0).unwrap();
         assert_eq!(p.params().median.t, 3);
+    }
+
+    #[test]
+    fn probe_sees_every_stage_in_order_and_none_after_an_error() {
+        use super::Stage;
+        let mut p = Tiny::new();
+        let px = [7u8; 64 * 48];
+        let mut seen = [None; 8];
+        let mut k = 0;
+        p.step_probed(&crate::ingest::Frame::gray(&px, 64, 48), |s| {
+            if let Some(slot) = seen.get_mut(k) {
+                *slot = Some(s);
+            }
+            k += 1;
+        })
+        .unwrap();
+        assert_eq!(k, 4);
+        assert_eq!(
+            seen[..4],
+            [
+                Some(Stage::Preprocess),
+                Some(Stage::Motion),
+                Some(Stage::Detect),
+                Some(Stage::Track)
+            ]
+        );
+        let big = [0u8; 100 * 100];
+        let mut calls = 0;
+        let r = p.step_probed(&crate::ingest::Frame::gray(&big, 100, 100), |_| calls += 1);
+        assert!(r.is_err());
+        assert_eq!(calls, 0);
     }
 }
