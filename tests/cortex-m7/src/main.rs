@@ -1,0 +1,299 @@
+//! The snowline core, bare-metal on a Cortex-M7 (QEMU's `mps2-an500` machine).
+//!
+//! The firmware reads a clip (and optionally a background clip) from the host through
+//! semihosting, runs the [`Compact`] pipeline (340x185, `T_MAX` = 5) whose whole state
+//! lives in a `static`, and writes through semihosting:
+//!
+//! - `OUT/tracks.csv`, `OUT/detections.csv`, `OUT/motion.csv`: the exact files of
+//!   `snowline run`, formatted by the same [`snowline_core::report`] functions the host
+//!   uses, so the host can compare them byte for byte;
+//! - `OUT/instructions.csv`: `frame,preprocess,motion,detect,track,other,total`, the
+//!   instructions each stage of each frame executed (see [`clock`]);
+//! - on stdout, `key=value` lines: calibration of the instruction counter, the stack's
+//!   high-water mark, the state's size, totals.
+//!
+//! Arguments (QEMU `-semihosting-config ...,arg=...`; the first is the program name):
+//! `CLIP.y4m OUT_DIR [bg=BACKGROUND.y4m] [seed=N] [frames=N] [set=section.field=value]...`
+//!
+//! See `docs/target.md` for the QEMU command line and the figures.
+
+#![no_std]
+#![no_main]
+#![deny(unsafe_code)]
+#![warn(missing_docs)]
+
+mod clock;
+mod out;
+mod stack;
+mod y4m;
+
+use core::mem::MaybeUninit;
+
+use cortex_m_rt::entry;
+use semihosting::println;
+use snowline_core::ingest::Frame;
+use snowline_core::{report, Compact, Stage};
+
+use crate::clock::Clock;
+use crate::out::{FileOut, Path};
+use crate::y4m::Y4m;
+
+/// Largest input frame the buffer holds: 720x576 (PAL) 4:2:0, all planes.
+const FRAME_BYTES: usize = 720 * 576 * 3 / 2;
+
+/// What the command line asked for.
+struct Args<'a> {
+    clip: &'a str,
+    out_dir: &'a str,
+    background: Option<&'a str>,
+    seed: Option<u64>,
+    max_frames: u64,
+}
+
+/// Instructions of one frame: the four stages, the rest of `step`, and the total.
+#[derive(Default, Clone, Copy)]
+struct Split {
+    stage: [u64; 4],
+    other: u64,
+    total: u64,
+}
+
+/// The camera buffer, in external RAM (see memory.x: the `.extram` section is neither
+/// loaded nor zeroed, hence `MaybeUninit`): input, not pipeline state.
+#[link_section = ".extram.frame"]
+#[allow(unsafe_code)]
+static mut FRAME: MaybeUninit<[u8; FRAME_BYTES]> = MaybeUninit::uninit();
+
+#[entry]
+fn main() -> ! {
+    // Statics declared inside `#[entry]` are turned into safe `&'static mut` references
+    // by cortex-m-rt (the entry runs once). `MaybeUninit` keeps them out of `.data`, so
+    // no flash holds their initial image; `write` builds the value in place.
+    static mut PIPELINE: MaybeUninit<Compact> = MaybeUninit::uninit();
+
+    let setup_stack = stack::Probe::paint();
+    // IEEE 754 arithmetic, as on the host: no flush-to-zero, no default NaN, round to
+    // nearest (the reset state; a start-up file or HAL could change it).
+    let fpscr = cortex_m::register::fpscr::read();
+    println!("fpscr=0x{:08x}", fpscr.bits());
+    if fpscr.fz() || fpscr.dn() || !fpscr.rmode().is_nearest() {
+        fail("the FPU is not in IEEE mode (FZ, DN or rounding mode set)");
+    }
+    let clock = Clock::start();
+    let cal = clock.calibrate();
+    println!("calibration_loop_instructions={}", cal.expected);
+    println!("calibration_measured_instructions={}", cal.measured);
+    println!("instructions_per_tick={}", clock::INSTRUCTIONS_PER_TICK);
+
+    let pipe: &'static mut Compact = PIPELINE.write(Compact::new());
+    #[allow(unsafe_code, clippy::deref_addrof)]
+    // SAFETY: `FRAME` is named only here, and `main` runs once and never returns, so
+    // this is the only reference to it that ever exists.
+    let frame_cell = unsafe { &mut *(&raw mut FRAME) };
+    let frame_buf: &'static mut [u8; FRAME_BYTES] = frame_cell.write([0; FRAME_BYTES]);
+
+    let argv = match semihosting::experimental::env::args::<512>() {
+        Ok(a) => a,
+        Err(_) => fail("cannot read the command line"),
+    };
+    let mut words = [""; 32];
+    let mut n_words = 0;
+    for a in &argv {
+        let Ok(a) = a else {
+            fail("command line is not UTF-8")
+        };
+        if let Some(slot) = words.get_mut(n_words) {
+            *slot = a;
+            n_words += 1;
+        }
+    }
+    let args = parse_args(words.get(1..n_words).unwrap_or(&[]), pipe);
+
+    let mut params = *pipe.params();
+    if let Some(seed) = args.seed {
+        params.seed = seed;
+    }
+    if pipe.set_params(params).is_err() {
+        fail("invalid seed");
+    }
+
+    if let Some(bg) = args.background {
+        let mut bg = Y4m::open(&Path::new(bg)).unwrap_or_else(|e| fail(e));
+        let mut n = 0u32;
+        while let Some(f) = bg.next_frame(frame_buf).unwrap_or_else(|e| fail(e)) {
+            if pipe.learn_background(&f).is_err() {
+                fail("background frame refused by the pipeline");
+            }
+            n += 1;
+        }
+        println!("background_frames={}", n);
+    }
+
+    let mut clip = Y4m::open(&Path::new(args.clip)).unwrap_or_else(|e| fail(e));
+    println!("clip={}x{}", clip.width(), clip.height());
+    let dir = args.out_dir;
+    let mut tracks = FileOut::create(&Path::join(dir, "tracks.csv"));
+    let mut dets = FileOut::create(&Path::join(dir, "detections.csv"));
+    let mut motion = FileOut::create(&Path::join(dir, "motion.csv"));
+    let mut instr = FileOut::create(&Path::join(dir, "instructions.csv"));
+    tracks.line(report::TRACKS_HEADER);
+    dets.line(report::DETECTIONS_HEADER);
+    motion.line(report::MOTION_HEADER);
+    instr.line("frame,preprocess,motion,detect,track,other,total");
+
+    let setup_hwm = setup_stack.high_water();
+    let frame_stack = stack::Probe::paint();
+    let ingest = pipe.params().ingest;
+    let mut frames = 0u64;
+    let mut sum = Split::default();
+    let mut max_total = 0u64;
+    while frames < args.max_frames {
+        let Some(f) = clip.next_frame(frame_buf).unwrap_or_else(|e| fail(e)) else {
+            break;
+        };
+        let (out, split) = timed_step(pipe, &clock, &f);
+        let Some(out) = out else {
+            fail("frame refused by the pipeline")
+        };
+        let rows = report::write_tracks(&mut tracks, out, &ingest)
+            .and(report::write_detections(&mut dets, out, &ingest))
+            .and(report::write_motion(&mut motion, out, &ingest));
+        if rows.is_err() {
+            fail("cannot write the output files");
+        }
+        instr.fmt(format_args!(
+            "{},{},{},{},{},{},{}\n",
+            out.frame,
+            split.stage[0],
+            split.stage[1],
+            split.stage[2],
+            split.stage[3],
+            split.other,
+            split.total
+        ));
+        for (s, x) in sum.stage.iter_mut().zip(split.stage) {
+            *s += x;
+        }
+        sum.other += split.other;
+        sum.total += split.total;
+        max_total = max_total.max(split.total);
+        frames += 1;
+    }
+    tracks.finish();
+    dets.finish();
+    motion.finish();
+    instr.finish();
+
+    let per = |x: u64| x.checked_div(frames).unwrap_or(0);
+    println!("frames={}", frames);
+    println!("instructions_total={}", sum.total);
+    println!("instructions_per_frame_mean={}", per(sum.total));
+    println!("instructions_per_frame_max={}", max_total);
+    println!("preprocess_per_frame_mean={}", per(sum.stage[0]));
+    println!("motion_per_frame_mean={}", per(sum.stage[1]));
+    println!("detect_per_frame_mean={}", per(sum.stage[2]));
+    println!("track_per_frame_mean={}", per(sum.stage[3]));
+    println!("other_per_frame_mean={}", per(sum.other));
+    println!("state_bytes={}", core::mem::size_of::<Compact>());
+    let hwm = frame_stack.high_water();
+    println!("stack_bytes={}", hwm.used.max(setup_hwm.used));
+    println!("stack_frame_loop_bytes={}", hwm.below_paint);
+    println!("stack_capacity_bytes={}", hwm.capacity);
+    let t = pipe.totals();
+    println!(
+        "counters=no_motion:{},candidates:{},dropped:{},spawned:{},removed:{},merged:{},pool_full:{}",
+        t.no_motion,
+        t.detect.candidates,
+        t.detect.dropped,
+        t.track.spawned,
+        t.track.removed,
+        t.track.merged,
+        t.track.pool_full
+    );
+    println!("done");
+    semihosting::process::exit(0)
+}
+
+/// One `step_probed`, with the instructions spent in each stage.
+fn timed_step<'p>(
+    pipe: &'p mut Compact,
+    clock: &Clock,
+    frame: &Frame<'_>,
+) -> (Option<&'p snowline_core::Output>, Split) {
+    let mut split = Split::default();
+    let start = clock.now();
+    let mut last = start;
+    let out = pipe.step_probed(frame, |s| {
+        let now = clock.now();
+        let i = match s {
+            Stage::Preprocess => 0,
+            Stage::Motion => 1,
+            Stage::Detect => 2,
+            Stage::Track => 3,
+            _ => return,
+        };
+        if let Some(x) = split.stage.get_mut(i) {
+            *x += clock.instructions(last, now);
+        }
+        last = now;
+    });
+    let end = clock.now();
+    split.total = clock.instructions(start, end);
+    split.other = split.total.saturating_sub(split.stage.iter().sum());
+    (out.ok(), split)
+}
+
+fn parse_args<'a>(words: &[&'a str], pipe: &mut Compact) -> Args<'a> {
+    let mut args = Args {
+        clip: "",
+        out_dir: "",
+        background: None,
+        seed: None,
+        max_frames: u64::MAX,
+    };
+    let mut positional = 0;
+    for &w in words {
+        if let Some(v) = w.strip_prefix("bg=") {
+            args.background = Some(v);
+        } else if let Some(v) = w.strip_prefix("seed=") {
+            args.seed = Some(
+                v.parse()
+                    .unwrap_or_else(|_| fail("seed=N: N is not a number")),
+            );
+        } else if let Some(v) = w.strip_prefix("frames=") {
+            args.max_frames = v
+                .parse()
+                .unwrap_or_else(|_| fail("frames=N: N is not a number"));
+        } else if let Some(v) = w.strip_prefix("set=") {
+            let Some((key, value)) = v.split_once('=') else {
+                fail("set=section.field=value")
+            };
+            let Some((section, field)) = key.split_once('.') else {
+                fail("set=section.field=value")
+            };
+            let Ok(value) = value.parse::<f64>() else {
+                fail("set=section.field=value: value is not a number")
+            };
+            if pipe.set(section, field, value).is_err() {
+                fail("set=: unknown or invalid parameter");
+            }
+        } else {
+            match positional {
+                0 => args.clip = w,
+                1 => args.out_dir = w,
+                _ => fail("too many arguments"),
+            }
+            positional += 1;
+        }
+    }
+    if positional < 2 {
+        fail("usage: CLIP.y4m OUT_DIR [bg=BG.y4m] [seed=N] [frames=N] [set=s.f=v]...");
+    }
+    args
+}
+
+/// Prints `error=...` and exits with status 1.
+fn fail(msg: &str) -> ! {
+    println!("error={}", msg);
+    semihosting::process::exit(1)
+}

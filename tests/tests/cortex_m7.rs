@@ -1,0 +1,597 @@
+//! The core on a bare-metal Cortex-M7, bit-identical to the host (issue 8).
+//!
+//! Builds the firmware in `tests/cortex-m7/` (`thumbv7em-none-eabihf`, cortex-m-rt,
+//! semihosting), writes a deterministic synthetic 340x185 clip and background clip to a
+//! temporary directory, runs the firmware on them under
+//! `qemu-system-arm -M mps2-an500 -icount shift=0`, runs the same core code on the host
+//! on the same frames, configuration and seed, and requires `tracks.csv`,
+//! `detections.csv` and `motion.csv` to be identical bytes. It also checks the
+//! firmware's instruction counter against its calibration loop, reads static RAM and
+//! flash from the ELF's section headers and checks them against the Cortex-M7 rows of
+//! `memory_budget.md`, and requires statics plus the measured stack to fit in 1 MiB.
+//!
+//! `SNOWLINE_KEEP_FIRMWARE_RUN=1` keeps the clips and the firmware's outputs.
+//!
+//! Without `qemu-system-arm` (or the `thumbv7em-none-eabihf` target) the test prints
+//! what to install and passes, except under CI (`CI` set), where it fails.
+//! docs/target.md explains the firmware, the QEMU command line and the figures.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use snowline_core::ingest::Frame;
+use snowline_core::{report, Compact};
+
+const W: usize = 340;
+const H: usize = 185;
+const CLIP_FRAMES: usize = 40;
+const BG_FRAMES: usize = 10;
+const SEED: u64 = 7;
+const TARGET: &str = "thumbv7em-none-eabihf";
+const MIB: u64 = 1 << 20;
+
+// ---------------------------------------------------------------------------------
+// A deterministic synthetic clip: a lit, vignetted tank; a bright horizontal bar, a
+// dark vertical post and a diagonal cable, all drifting with the camera; marine snow
+// at fresh random places every frame; a little sensor noise. Only integer and basic
+// IEEE arithmetic, so the bytes are the same on every host.
+// ---------------------------------------------------------------------------------
+
+/// xorshift64*: a tiny deterministic generator for the clip's snow and noise.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+}
+
+fn beam(x: f64, y: f64) -> f64 {
+    let dx = (x - 170.0) / 120.0;
+    let dy = (y - 40.0) / 110.0;
+    18.0 + 70.0 / (1.0 + dx * dx + dy * dy)
+}
+
+/// Scene brightness added at (x, y) in scene coordinates (camera offset removed).
+fn targets(x: f64, y: f64) -> f64 {
+    let mut v = 0.0;
+    // bar: a bright horizontal beam of a frame, 14 px tall
+    if (40.0..=290.0).contains(&x) && (70.0..=84.0).contains(&y) {
+        v += 90.0;
+    }
+    // post: darker than the water around it
+    if (250.0..=262.0).contains(&x) && (20.0..=175.0).contains(&y) {
+        v -= 12.0;
+    }
+    // cable from (20, 170) to (320, 30), 4 px thick
+    let (ax, ay, bx, by) = (20.0, 170.0, 320.0, 30.0);
+    let (ux, uy) = (bx - ax, by - ay);
+    let len2 = ux * ux + uy * uy;
+    let t = ((x - ax) * ux + (y - ay) * uy) / len2;
+    if (0.0..=1.0).contains(&t) {
+        let cross = (x - ax) * uy - (y - ay) * ux;
+        if cross * cross <= 4.0 * len2 {
+            v += 45.0;
+        }
+    }
+    v
+}
+
+/// One frame: camera offset (`ox`, `oy`), snow and noise from `rng`.
+fn render(ox: f64, oy: f64, with_targets: bool, snow: usize, rng: &mut Rng) -> Vec<u8> {
+    let mut img = vec![0f64; W * H];
+    for y in 0..H {
+        for x in 0..W {
+            let mut v = beam(x as f64, y as f64);
+            if with_targets {
+                // 2x2 supersampling of the moving scene gives soft, sub-pixel edges
+                let mut s = 0.0;
+                for (sx, sy) in [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)] {
+                    s += targets(x as f64 + sx - ox, y as f64 + sy - oy);
+                }
+                v += s / 4.0;
+            }
+            img[y * W + x] = v;
+        }
+    }
+    for _ in 0..snow {
+        let cx = rng.below(W as u64) as i64;
+        let cy = rng.below(H as u64) as i64;
+        let r = 1 + rng.below(3) as i64;
+        let b = 60.0 + rng.below(120) as f64;
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let (x, y) = (cx + dx, cy + dy);
+                if dx * dx + dy * dy <= r * r
+                    && (0..W as i64).contains(&x)
+                    && (0..H as i64).contains(&y)
+                {
+                    img[y as usize * W + x as usize] += b;
+                }
+            }
+        }
+    }
+    img.iter()
+        .map(|&v| {
+            let n = rng.below(7) as f64 - 3.0;
+            (v + n).clamp(0.0, 255.0) as u8
+        })
+        .collect()
+}
+
+fn synthetic_clip() -> (Vec<Vec<u8>>, Vec<Vec<u8>>) {
+    let mut rng = Rng(0x5EED_C0DE_0000_0008);
+    let clip = (0..CLIP_FRAMES)
+        .map(|k| {
+            let k = k as f64;
+            render(0.7 * k, 0.25 * k, true, 40, &mut rng)
+        })
+        .collect();
+    let bg = (0..BG_FRAMES)
+        .map(|_| render(0.0, 0.0, false, 0, &mut rng))
+        .collect();
+    (clip, bg)
+}
+
+fn write_y4m(path: &Path, frames: &[Vec<u8>]) {
+    let mut bytes = format!("YUV4MPEG2 W{W} H{H} F30:1 Ip A1:1 Cmono\n").into_bytes();
+    for f in frames {
+        bytes.extend_from_slice(b"FRAME\n");
+        bytes.extend_from_slice(f);
+    }
+    std::fs::write(path, bytes).expect("write a y4m clip");
+}
+
+// ---------------------------------------------------------------------------------
+// The host side: the same core, the same calls, the same report functions.
+// ---------------------------------------------------------------------------------
+
+struct Csv {
+    tracks: String,
+    detections: String,
+    motion: String,
+}
+
+fn host_run(clip: &[Vec<u8>], bg: &[Vec<u8>], seed: u64) -> Csv {
+    let mut pipe = snowline::state::boxed(Compact::new);
+    let mut params = *pipe.params();
+    params.seed = seed;
+    pipe.set_params(params).expect("valid seed");
+    for f in bg {
+        pipe.learn_background(&Frame::gray(f, W, H))
+            .expect("background frame");
+    }
+    let ingest = pipe.params().ingest;
+    let mut csv = Csv {
+        tracks: format!("{}\n", report::TRACKS_HEADER),
+        detections: format!("{}\n", report::DETECTIONS_HEADER),
+        motion: format!("{}\n", report::MOTION_HEADER),
+    };
+    for f in clip {
+        let out = pipe.step(&Frame::gray(f, W, H)).expect("step");
+        report::write_tracks(&mut csv.tracks, out, &ingest).unwrap();
+        report::write_detections(&mut csv.detections, out, &ingest).unwrap();
+        report::write_motion(&mut csv.motion, out, &ingest).unwrap();
+    }
+    csv
+}
+
+// ---------------------------------------------------------------------------------
+// Building and running the firmware.
+// ---------------------------------------------------------------------------------
+
+fn firmware_dir() -> PathBuf {
+    snowline_tests::repo_root().join("tests").join("cortex-m7")
+}
+
+/// Says why the test cannot run here; fails under CI, passes with a note elsewhere.
+fn unavailable(msg: &str) {
+    assert!(std::env::var_os("CI").is_none(), "{msg}");
+    eprintln!("skipping the Cortex-M7 test: {msg}");
+}
+
+fn have(cmd: &str, arg: &str) -> bool {
+    Command::new(cmd)
+        .arg(arg)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+fn target_installed() -> bool {
+    Command::new("rustup")
+        .args(["target", "list", "--installed"])
+        .output()
+        .is_ok_and(|o| {
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .any(|l| l.trim() == TARGET)
+        })
+}
+
+fn build_firmware() -> PathBuf {
+    let dir = firmware_dir();
+    let target_dir = dir.join("target");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let t0 = Instant::now();
+    let out = Command::new(cargo)
+        .current_dir(&dir)
+        .args(["build", "--release", "--target", TARGET, "--target-dir"])
+        .arg(&target_dir)
+        // the firmware's .cargo/config.toml carries the linker script and target CPU;
+        // flags from the environment would replace them
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET")
+        .env_remove("CARGO_TARGET_DIR")
+        .output()
+        .expect("run cargo");
+    assert!(
+        out.status.success(),
+        "the firmware does not build:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!("firmware built in {:.1} s", t0.elapsed().as_secs_f64());
+    target_dir
+        .join(TARGET)
+        .join("release")
+        .join("snowline-cortex-m7")
+}
+
+/// The QEMU command line (also printed, and documented in docs/target.md).
+fn qemu_command(elf: &Path, args: &[String]) -> Command {
+    let mut semi = String::from("enable=on,target=native,arg=snowline-cortex-m7");
+    for a in args {
+        assert!(
+            !a.contains(','),
+            "QEMU option values cannot hold a comma: {a}"
+        );
+        write!(semi, ",arg={a}").unwrap();
+    }
+    let mut c = Command::new("qemu-system-arm");
+    c.args([
+        "-M",
+        "mps2-an500",
+        "-nographic",
+        "-monitor",
+        "none",
+        "-serial",
+        "none",
+    ])
+    .args(["-semihosting-config", &semi])
+    .args(["-icount", "shift=0"])
+    .arg("-kernel")
+    .arg(elf)
+    .stdin(Stdio::null());
+    c
+}
+
+/// Runs QEMU to completion (at most `limit`), returning its stdout.
+fn run_qemu(mut cmd: Command, limit: Duration) -> String {
+    eprintln!("running {cmd:?}");
+    let t0 = Instant::now();
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start qemu-system-arm");
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait for qemu") {
+            break s;
+        }
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("QEMU did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let out = child.wait_with_output().expect("qemu output");
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    eprintln!("QEMU ran {:.1} s", t0.elapsed().as_secs_f64());
+    assert!(
+        status.success(),
+        "the firmware failed ({status}):\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
+/// `key=value` lines of the firmware's stdout.
+fn report_value(stdout: &str, key: &str) -> u64 {
+    stdout
+        .lines()
+        .find_map(|l| l.strip_prefix(key)?.strip_prefix('='))
+        .unwrap_or_else(|| panic!("the firmware did not report {key}:\n{stdout}"))
+        .trim()
+        .parse()
+        .unwrap_or_else(|_| panic!("{key} is not a number"))
+}
+
+// ---------------------------------------------------------------------------------
+// The ELF: section totals in the manner of `size -A`.
+// ---------------------------------------------------------------------------------
+
+#[derive(Debug)]
+struct Section {
+    name: String,
+    kind: u32,
+    flags: u32,
+    addr: u32,
+    size: u32,
+}
+
+const SHT_NOBITS: u32 = 8;
+const SHF_WRITE: u32 = 1;
+const SHF_ALLOC: u32 = 2;
+
+fn sections(elf: &[u8]) -> Vec<Section> {
+    let u16_at = |o: usize| u16::from_le_bytes(elf[o..o + 2].try_into().unwrap()) as usize;
+    let u32_at = |o: usize| u32::from_le_bytes(elf[o..o + 4].try_into().unwrap());
+    assert_eq!(&elf[..4], b"\x7fELF", "not an ELF file");
+    assert_eq!(elf[4], 1, "not a 32-bit ELF");
+    assert_eq!(elf[5], 1, "not little-endian");
+    let shoff = u32_at(0x20) as usize;
+    let shentsize = u16_at(0x2E);
+    let shnum = u16_at(0x30);
+    let shstrndx = u16_at(0x32);
+    let header = |i: usize| shoff + i * shentsize;
+    let strtab = u32_at(header(shstrndx) + 16) as usize;
+    (0..shnum)
+        .map(|i| {
+            let h = header(i);
+            let name_off = strtab + u32_at(h) as usize;
+            let end = elf[name_off..].iter().position(|&b| b == 0).unwrap();
+            Section {
+                name: String::from_utf8_lossy(&elf[name_off..name_off + end]).into_owned(),
+                kind: u32_at(h + 4),
+                flags: u32_at(h + 8),
+                addr: u32_at(h + 12),
+                size: u32_at(h + 20),
+            }
+        })
+        .collect()
+}
+
+/// Bytes of flash (code, constants, vector table and the `.data` image), static RAM in
+/// the 1 MiB region, and external RAM.
+#[derive(Debug, Default)]
+struct Footprint {
+    vector_table: u64,
+    text: u64,
+    rodata: u64,
+    data: u64,
+    bss: u64,
+    extram: u64,
+}
+
+impl Footprint {
+    fn flash(&self) -> u64 {
+        self.vector_table + self.text + self.rodata + self.data
+    }
+    fn static_ram(&self) -> u64 {
+        self.data + self.bss
+    }
+}
+
+fn footprint(elf: &[u8]) -> Footprint {
+    let mut f = Footprint::default();
+    for s in sections(elf) {
+        if s.flags & SHF_ALLOC == 0 || s.size == 0 {
+            continue;
+        }
+        let n = u64::from(s.size);
+        let in_ram = (0x2000_0000..0x2000_0000 + MIB as u32).contains(&s.addr);
+        let in_extram = s.addr >= 0x6000_0000;
+        match (s.name.as_str(), s.kind, s.flags & SHF_WRITE != 0) {
+            (".vector_table", _, _) => f.vector_table += n,
+            (_, _, false) if s.name.starts_with(".text") => f.text += n,
+            (_, _, false) => f.rodata += n,
+            _ if in_extram => f.extram += n,
+            (_, SHT_NOBITS, true) if in_ram => f.bss += n,
+            (_, _, true) if in_ram => f.data += n,
+            _ => panic!("unexpected section {s:?}"),
+        }
+    }
+    f
+}
+
+// ---------------------------------------------------------------------------------
+// memory_budget.md: the Cortex-M7 table.
+// ---------------------------------------------------------------------------------
+
+const BUDGET_HEADING: &str = "## Cortex-M7 target";
+
+/// `| name | how it is measured | bytes |` rows under [`BUDGET_HEADING`].
+fn budget_rows() -> Vec<(String, u64)> {
+    let doc = std::fs::read_to_string(snowline_tests::repo_root().join("memory_budget.md"))
+        .expect("memory_budget.md at the repo root");
+    let mut inside = false;
+    let mut rows = Vec::new();
+    for line in doc.lines() {
+        if line.starts_with("## ") {
+            inside = line.starts_with(BUDGET_HEADING);
+            continue;
+        }
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        if !inside || cells.len() < 5 {
+            continue;
+        }
+        let digits: String = cells[3].chars().filter(char::is_ascii_digit).collect();
+        if let Ok(n) = digits.parse() {
+            rows.push((cells[1].to_string(), n));
+        }
+    }
+    rows
+}
+
+fn group(n: u64) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// Rows checked exactly (they change only when a type changes size) and rows checked
+/// within a tolerance (code size moves with every change of the stages).
+fn check_budget(measured: &[(&str, u64, f64)]) {
+    let doc = budget_rows();
+    let mut wrong = Vec::new();
+    for &(name, value, tolerance) in measured {
+        let ok = doc.iter().find(|(n, _)| n == name).is_some_and(|&(_, d)| {
+            let (lo, hi) = (d as f64 * (1.0 - tolerance), d as f64 * (1.0 + tolerance));
+            (lo..=hi).contains(&(value as f64))
+        });
+        if !ok {
+            wrong.push(format!("| {name} | ... | {} |", group(value)));
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "memory_budget.md ({BUDGET_HEADING}) is out of date; the rows should read:\n{}",
+        wrong.join("\n")
+    );
+}
+
+// ---------------------------------------------------------------------------------
+
+fn first_difference(a: &str, b: &str) -> String {
+    for (i, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        if x != y {
+            return format!("line {}:\n  host:     {x}\n  firmware: {y}", i + 1);
+        }
+    }
+    format!(
+        "one is a prefix of the other: host {} lines, firmware {} lines",
+        a.lines().count(),
+        b.lines().count()
+    )
+}
+
+#[test]
+fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
+    if !target_installed() {
+        return unavailable(&format!("rustup target add {TARGET}"));
+    }
+    let elf_path = build_firmware();
+    let elf = std::fs::read(&elf_path).expect("read the firmware ELF");
+    let fp = footprint(&elf);
+    eprintln!("ELF {}: {fp:?}", elf_path.display());
+
+    if !have("qemu-system-arm", "--version") {
+        return unavailable("qemu-system-arm not found (Debian: apt-get install qemu-system-arm)");
+    }
+    let dir = std::env::temp_dir().join(format!("snowline-cortex-m7-{}", std::process::id()));
+    let out_dir = dir.join("out");
+    std::fs::create_dir_all(&out_dir).unwrap();
+    let (clip, bg) = synthetic_clip();
+    let (clip_path, bg_path) = (dir.join("clip.y4m"), dir.join("background.y4m"));
+    write_y4m(&clip_path, &clip);
+    write_y4m(&bg_path, &bg);
+
+    let args = [
+        clip_path.display().to_string(),
+        out_dir.display().to_string(),
+        format!("bg={}", bg_path.display()),
+        format!("seed={SEED}"),
+    ];
+    let stdout = run_qemu(qemu_command(&elf_path, &args), Duration::from_secs(600));
+    eprintln!("{stdout}");
+
+    // the instruction counter: a loop of known length, to one 40-instruction tick
+    let expected = report_value(&stdout, "calibration_loop_instructions");
+    let measured = report_value(&stdout, "calibration_measured_instructions");
+    assert!(
+        expected.abs_diff(measured) <= 40,
+        "SysTick under -icount shift=0 measured {measured} instructions for a loop of {expected}"
+    );
+    assert_eq!(report_value(&stdout, "frames"), CLIP_FRAMES as u64);
+    assert_eq!(report_value(&stdout, "background_frames"), BG_FRAMES as u64);
+
+    // identical bytes
+    let host = host_run(&clip, &bg, SEED);
+    for (name, host_csv) in [
+        ("tracks.csv", &host.tracks),
+        ("detections.csv", &host.detections),
+        ("motion.csv", &host.motion),
+    ] {
+        let fw = std::fs::read_to_string(out_dir.join(name)).expect("firmware output file");
+        assert!(
+            fw == *host_csv,
+            "{name} differs between the Cortex-M7 and the host at {}",
+            first_difference(host_csv, &fw)
+        );
+        eprintln!("{name}: {} rows, identical", fw.lines().count() - 1);
+    }
+    assert!(
+        host.motion.lines().count() == CLIP_FRAMES + 1,
+        "one motion row per frame"
+    );
+
+    // instructions per frame: every row adds up, and work stays bounded
+    let instr = std::fs::read_to_string(out_dir.join("instructions.csv")).unwrap();
+    let mut max_total = 0;
+    for row in instr.lines().skip(1) {
+        let v: Vec<u64> = row.split(',').map(|x| x.parse().unwrap()).collect();
+        assert_eq!(v.len(), 7, "{row}");
+        assert_eq!(
+            v[1..6].iter().sum::<u64>(),
+            v[6],
+            "stages add up to the total: {row}"
+        );
+        max_total = max_total.max(v[6]);
+    }
+    assert_eq!(
+        max_total,
+        report_value(&stdout, "instructions_per_frame_max")
+    );
+
+    // memory: statics and the measured stack fit the 1 MiB the linker was given
+    let state = report_value(&stdout, "state_bytes");
+    let stack = report_value(&stdout, "stack_bytes");
+    assert!(fp.bss >= state, "the pipeline state is in .bss, not .data");
+    assert!(
+        fp.data < 1024,
+        "no large initialised statics (.data = {})",
+        fp.data
+    );
+    assert!(
+        fp.static_ram() + stack <= MIB,
+        "statics {} + stack {stack} exceed 1 MiB",
+        fp.static_ram()
+    );
+    check_budget(&[
+        ("pipeline state (size_of on the target)", state, 0.0),
+        ("static RAM (.data + .bss)", fp.static_ram(), 0.0),
+        ("input frame buffer (external RAM)", fp.extram, 0.0),
+        ("stack high-water mark", stack, 0.25),
+        ("RAM used of 1,048,576", fp.static_ram() + stack, 0.01),
+        ("flash: .text", fp.text, 0.15),
+        ("flash: .rodata", fp.rodata, 0.15),
+        (
+            "flash total (+ vector table, .data image)",
+            fp.flash(),
+            0.15,
+        ),
+    ]);
+    if std::env::var_os("SNOWLINE_KEEP_FIRMWARE_RUN").is_some() {
+        eprintln!("clip, background and firmware outputs kept in {}", dir.display());
+    } else {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
