@@ -590,7 +590,10 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
         ),
     ]);
     if std::env::var_os("SNOWLINE_KEEP_FIRMWARE_RUN").is_some() {
-        eprintln!("clip, background and firmware outputs kept in {}", dir.display());
+        eprintln!(
+            "clip, background and firmware outputs kept in {}",
+            dir.display()
+        );
     } else {
         let _ = std::fs::remove_dir_all(&dir);
     }
