@@ -168,42 +168,26 @@ pub fn lower_median(v: &mut [u8]) -> u8 {
     v.get((v.len().saturating_sub(1)) / 2).copied().unwrap_or(0)
 }
 
-const CHUNK: usize = 64;
-
 #[inline(always)]
 fn med3(a: u8, b: u8, c: u8) -> u8 {
     a.min(b).max(a.max(b).min(c))
 }
 
+// Zipped slice iterators carry no bounds checks, so LLVM vectorises these loops
+// (16 or 32 pixels per instruction with SSE2/AVX2 u8 min/max).
 fn median3_rows(a: &[u8], b: &[u8], c: &[u8], out: &mut [u8]) {
-    for (((o, a), b), c) in out
-        .chunks_mut(CHUNK)
-        .zip(a.chunks(CHUNK))
-        .zip(b.chunks(CHUNK))
-        .zip(c.chunks(CHUNK))
-    {
-        for i in 0..o.len() {
-            o[i] = med3(a[i], b[i], c[i]);
-        }
+    for (((o, &a), &b), &c) in out.iter_mut().zip(a).zip(b).zip(c) {
+        *o = med3(a, b, c);
     }
 }
 
 fn median5_rows(a: &[u8], b: &[u8], c: &[u8], d: &[u8], e: &[u8], out: &mut [u8]) {
     // median5 = med3(e, max(min(a,b), min(c,d)), min(max(a,b), max(c,d))): the two
     // middle candidates of {a,b,c,d} bracket the median of all five.
-    for (((((o, a), b), c), d), e) in out
-        .chunks_mut(CHUNK)
-        .zip(a.chunks(CHUNK))
-        .zip(b.chunks(CHUNK))
-        .zip(c.chunks(CHUNK))
-        .zip(d.chunks(CHUNK))
-        .zip(e.chunks(CHUNK))
-    {
-        for i in 0..o.len() {
-            let f = a[i].min(b[i]).max(c[i].min(d[i]));
-            let g = a[i].max(b[i]).min(c[i].max(d[i]));
-            o[i] = med3(e[i], f, g);
-        }
+    for (((((o, &a), &b), &c), &d), &e) in out.iter_mut().zip(a).zip(b).zip(c).zip(d).zip(e) {
+        let f = a.min(b).max(c.min(d));
+        let g = a.max(b).min(c.max(d));
+        *o = med3(e, f, g);
     }
 }
 
