@@ -1,12 +1,257 @@
-//! `snowline bench` (not built yet).
+//! `snowline bench`: time per frame of each pipeline stage, optionally beside an
+//! OpenCV + numpy pipeline doing the same job on the same frames in the same command.
+//!
+//! The core reads no clock: the host times it through `Pipeline::step_probed`, which
+//! calls back after each stage. Figures are medians over the frames after a warm-up, on
+//! one core. With `--opencv`, `fixtures/bench/opencv_pipeline.py` (a baseline, never a
+//! dependency of snowline) runs on the same PNG frames and the ratio is printed — the
+//! ratio, not the absolute time, is what is comparable across noisy machines.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use snowline_core::ingest::Frame;
+use snowline_core::pipeline::Stage;
 
 use crate::cli::{CliError, CliResult};
 
 /// Arguments of `snowline bench`.
 #[derive(Debug, clap::Args)]
-pub struct BenchArgs {}
+pub struct BenchArgs {
+    /// A directory of PNG frames (default: the bundled demo clip, else a synthetic one).
+    #[arg(long)]
+    pub input: Option<PathBuf>,
+    /// Background frames (PNG directory); without it subtraction is off.
+    #[arg(long)]
+    pub background: Option<PathBuf>,
+    /// Frames to time (the clip is looped if shorter).
+    #[arg(long, default_value_t = 200)]
+    pub frames: usize,
+    /// Temporal median window.
+    #[arg(long, default_value_t = 1)]
+    pub t: usize,
+    /// Also run the OpenCV + numpy baseline (needs python3 with opencv-python-headless).
+    #[arg(long)]
+    pub opencv: bool,
+    /// Write the figures as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+const STAGES: [&str; 5] = ["preprocess", "motion", "detect", "track", "frame"];
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+fn load_pngs(dir: &Path) -> Result<Vec<(Vec<u8>, usize, usize)>, CliError> {
+    let mut names: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| CliError(format!("cannot read {}: {e}", dir.display())))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("png")))
+        .collect();
+    names.sort();
+    if names.is_empty() {
+        return Err(CliError(format!("no PNG frames in {}", dir.display())));
+    }
+    names
+        .iter()
+        .map(|p| {
+            let img = image::open(p)
+                .map_err(|e| CliError(format!("cannot decode {}: {e}", p.display())))?
+                .to_luma8();
+            let (w, h) = img.dimensions();
+            Ok((img.into_raw(), w as usize, h as usize))
+        })
+        .collect()
+}
+
+/// A deterministic synthetic clip for when no input is given: two bright bars drifting
+/// over a vignetted, noisy background with snow specks.
+fn synthetic(n: usize, w: usize, h: usize) -> Vec<(Vec<u8>, usize, usize)> {
+    let mut s = 0x9e37_79b9_7f4a_7c15u64;
+    let mut rnd = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        s
+    };
+    (0..n)
+        .map(|k| {
+            let mut px = vec![0u8; w * h];
+            let shift = k as f32 * 0.4;
+            for y in 0..h {
+                for x in 0..w {
+                    let dx = x as f32 / w as f32 - 0.5;
+                    let dy = y as f32 / h as f32 - 0.5;
+                    let mut v = 25.0 + 40.0 * (1.0 - 2.0 * (dx * dx + dy * dy));
+                    let bx = x as f32 + 0.2 * y as f32 - shift;
+                    if (80.0..92.0).contains(&bx) || (200.0..206.0).contains(&bx) {
+                        v += 30.0;
+                    }
+                    v += (rnd() % 9) as f32 - 4.0;
+                    px[y * w + x] = v.clamp(0.0, 255.0) as u8;
+                }
+            }
+            for _ in 0..(w * h / 500) {
+                let r = rnd() as usize;
+                let (x, y) = (r % w, (r >> 24) % h);
+                px[y * w + x] = 220;
+            }
+            (px, w, h)
+        })
+        .collect()
+}
 
 /// Runs `snowline bench`.
-pub fn main(_args: BenchArgs) -> CliResult {
-    Err(CliError("`snowline bench` is not built yet".into()))
+pub fn main(args: BenchArgs) -> CliResult {
+    let demo = Path::new("fixtures/demo/frames");
+    let (frames, source) = match &args.input {
+        Some(d) => (load_pngs(d)?, d.display().to_string()),
+        None if demo.is_dir() => (load_pngs(demo)?, demo.display().to_string()),
+        None => (synthetic(120, 340, 185), "synthetic 340x185".to_string()),
+    };
+    let bg = match &args.background {
+        Some(d) => load_pngs(d)?,
+        None => Vec::new(),
+    };
+    let mut p = crate::state::boxed(snowline_core::Sd::new);
+    p.set("median", "t", args.t as f64)?;
+    for (px, w, h) in &bg {
+        p.learn_background(&Frame::gray(px, *w, *h))?;
+    }
+    let warm = 10.min(frames.len());
+    let mut times: [Vec<f64>; 5] = Default::default();
+    let mut tracks = 0usize;
+    let mut dets = 0usize;
+    for k in 0..args.frames + warm {
+        let (px, w, h) = &frames[k % frames.len()];
+        let mut marks = [Instant::now(); 5];
+        let t0 = Instant::now();
+        let out = p.step_probed(&Frame::gray(px, *w, *h), |s| {
+            let i = match s {
+                Stage::Preprocess => 0,
+                Stage::Motion => 1,
+                Stage::Detect => 2,
+                _ => 3,
+            };
+            marks[i] = Instant::now();
+        })?;
+        let end = Instant::now();
+        tracks += out.tracks.len();
+        dets += out.detections.len();
+        if k < warm {
+            continue;
+        }
+        let mut prev = t0;
+        for i in 0..4 {
+            times[i].push((marks[i] - prev).as_secs_f64() * 1e3);
+            prev = marks[i];
+        }
+        times[4].push((end - t0).as_secs_f64() * 1e3);
+    }
+    let ours: Vec<f64> = times.iter_mut().map(|v| median(v)).collect();
+    let (w, h) = (frames[0].1, frames[0].2);
+    println!(
+        "snowline bench: {} frames of {w}x{h} from {source}, t = {}, {} background frames",
+        args.frames,
+        args.t,
+        bg.len()
+    );
+    println!(
+        "  mean per frame: {:.1} tracks, {:.1} detections",
+        tracks as f64 / (args.frames + warm) as f64,
+        dets as f64 / (args.frames + warm) as f64
+    );
+    let theirs = if args.opencv {
+        Some(run_opencv(&args, &frames)?)
+    } else {
+        None
+    };
+    println!(
+        "  {:<11} {:>12} {:>14} {:>8}",
+        "stage", "core ms", "opencv ms", "ratio"
+    );
+    let mut json = serde_json::Map::new();
+    for (i, name) in STAGES.iter().enumerate() {
+        let mut o = serde_json::Map::new();
+        o.insert("core_ms".into(), ours[i].into());
+        match theirs
+            .as_ref()
+            .and_then(|t| t.get(*name))
+            .and_then(|v| v.as_f64())
+        {
+            Some(cv) => {
+                println!(
+                    "  {name:<11} {:>12.4} {:>14.3} {:>7.1}x",
+                    ours[i],
+                    cv,
+                    cv / ours[i]
+                );
+                o.insert("opencv_ms".into(), cv.into());
+                o.insert("speedup".into(), (cv / ours[i]).into());
+            }
+            None => println!("  {name:<11} {:>12.4}", ours[i]),
+        }
+        json.insert((*name).into(), o.into());
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&json)?)
+            .map_err(|e| CliError(format!("cannot write {}: {e}", path.display())))?;
+    }
+    Ok(0)
+}
+
+fn run_opencv(
+    args: &BenchArgs,
+    frames: &[(Vec<u8>, usize, usize)],
+) -> Result<serde_json::Map<String, serde_json::Value>, CliError> {
+    let script = Path::new("fixtures/bench/opencv_pipeline.py");
+    if !script.is_file() {
+        return Err(CliError(
+            "--opencv needs fixtures/bench/opencv_pipeline.py: run from the repository root".into(),
+        ));
+    }
+    // The baseline reads PNGs: hand it the input directory, or write the synthetic clip.
+    let tmp;
+    let dir = match &args.input {
+        Some(d) => d.clone(),
+        None if Path::new("fixtures/demo/frames").is_dir() => PathBuf::from("fixtures/demo/frames"),
+        None => {
+            tmp = std::env::temp_dir().join(format!("snowline-bench-{}", std::process::id()));
+            std::fs::create_dir_all(&tmp)?;
+            for (k, (px, w, h)) in frames.iter().enumerate() {
+                image::GrayImage::from_raw(*w as u32, *h as u32, px.clone())
+                    .ok_or_else(|| CliError("frame buffer size".into()))?
+                    .save(tmp.join(format!("f{k:05}.png")))?;
+            }
+            tmp.clone()
+        }
+    };
+    let mut cmd = Command::new("python3");
+    cmd.arg(script)
+        .arg(&dir)
+        .args(["--t", &args.t.to_string()])
+        .args(["--frames-max", &args.frames.to_string()]);
+    if let Some(bg) = &args.background {
+        cmd.arg("--background").arg(bg);
+    }
+    let out = cmd
+        .output()
+        .map_err(|e| CliError(format!("cannot run python3 for the OpenCV baseline: {e}")))?;
+    if !out.status.success() {
+        return Err(CliError(format!(
+            "the OpenCV baseline failed (pip install opencv-python-headless numpy): {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        )));
+    }
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    v.as_object()
+        .cloned()
+        .ok_or_else(|| CliError("the OpenCV baseline printed no JSON object".into()))
 }
