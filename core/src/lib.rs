@@ -3,10 +3,12 @@
 #![warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 pub mod background;
+pub mod canny;
 pub mod detect;
 pub mod flow;
 pub mod gabor;
 pub mod geometry;
+pub mod hough;
 pub mod image;
 pub mod ingest;
 pub mod math;

@@ -168,8 +168,7 @@ impl Counters {
     fn add(&mut self, o: &Counters) {
         self.frames = self.frames.saturating_add(o.frames);
         self.no_motion = self.no_motion.saturating_add(o.no_motion);
-        self.detect.candidates = self.detect.candidates.saturating_add(o.detect.candidates);
-        self.detect.dropped = self.detect.dropped.saturating_add(o.detect.dropped);
+        self.detect.add(&o.detect);
         self.track.spawned = self.track.spawned.saturating_add(o.track.spawned);
         self.track.removed = self.track.removed.saturating_add(o.track.removed);
         self.track.merged = self.track.merged.saturating_add(o.track.merged);

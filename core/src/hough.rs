@@ -1,0 +1,838 @@
+//! Hough transform line segments from a Canny edge map (SPEC §3.5, thesis §3.2.3).
+//!
+//! 1. **Vote.** Each edge pixel votes in the (θ, ρ) accumulator, ρ = (x − cx) cos θ +
+//!    (y − cy) sin θ about the frame centre, θ in [0°, 180°) in `theta_step` bins
+//!    (thesis: 2°), ρ in `rho_step` bins (thesis: 3 px). Beyond the thesis, a pixel votes
+//!    only for the θ bins within `dir_window` of its own gradient direction (Canny gives
+//!    it, see [`crate::canny::direction`]): a line's edge pixels have their gradient
+//!    along its normal, so the peaks are the same while the votes cost 2·window/step + 1
+//!    bins instead of 180°/step (11 instead of 90 at the defaults), and pixels on a
+//!    curve cannot pile up in bins across them. `dir_window` = 90° votes everywhere,
+//!    as MATLAB's `hough` does.
+//! 2. **Peaks.** Bins with at least `min_votes` votes that are maxima of their 3x3
+//!    neighbourhood become candidates (at most [`C_MAX`]; when full, the weaker half is
+//!    dropped and counted, and the entry bar rises). Candidates are taken strongest
+//!    first, each suppressing the (2·`suppress_theta` + 1) x (2·`suppress_rho` + 1) bins
+//!    around it (θ wraps to 180° with ρ mirrored), up to `max_peaks` (the rest counted):
+//!    MATLAB's `houghpeaks` run greedily on a sorted list.
+//! 3. **Segments.** For each peak, walk the band of pixels whose (θ, ρ) vote fell in the
+//!    peak's bin, in order along the line (one column or row at a time, so each pixel is
+//!    visited once). Members closer than `fill_gap` along the line join one run; runs at
+//!    least `min_length` long become segments: the total-least-squares line through their
+//!    pixels, between the projections of the first and last pixel (sub-pixel, where
+//!    MATLAB's `houghlines` returns the two end pixels). A kept segment's pixels are
+//!    marked used, so a later peak of the same edge cannot extract it again. At most
+//!    [`S_MAX`] segments (the rest counted).
+//! 4. **Merge.** Segments of one edge (unsigned angle within `merge_angle`, the shorter's
+//!    endpoints within `merge_distance` of the longer's line, overlapping or with a gap
+//!    below `fill_gap`) become one, along the longer's line over their union.
+//!
+//! **Cost.** Votes ≤ edge pixels × (2·window/step + 1); one pass over the accumulator;
+//! per peak a walk of at most the frame's diagonal × (band height ≤ ρ step·√2 + 1); the
+//! merge is ≤ [`S_MAX`]²/2 pair tests. All bounded by the frame size and the capacities.
+//!
+//! **Memory.** The accumulator (nθ·nρ u32) in the word scratch; everything else is a few
+//! KiB of fixed arrays on the stack.
+
+use crate::canny::{self, EDGE};
+use crate::geometry::Line;
+use crate::math;
+
+/// Capacity of the peak candidate list.
+pub const C_MAX: usize = 256;
+/// Largest `max_peaks`.
+pub const P_MAX: usize = 64;
+/// Capacity of the segment list.
+pub const S_MAX: usize = 128;
+/// Largest number of θ bins (θ step ≥ 0.5°).
+pub const THETA_BINS_MAX: usize = 360;
+
+/// Edge byte state of a pixel already used by a segment.
+const USED: u8 = 0x80;
+
+/// Hough configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HoughParams {
+    /// θ bin width (degrees).
+    pub theta_step: f32,
+    /// ρ bin width (px).
+    pub rho_step: f32,
+    /// Half-width of the θ range an edge pixel votes for around its gradient direction
+    /// (degrees; 90 = all θ).
+    pub dir_window: f32,
+    /// Fewest votes of a peak.
+    pub min_votes: u32,
+    /// Most peaks per frame (≤ [`P_MAX`]).
+    pub max_peaks: usize,
+    /// Peak suppression half-size along θ (bins).
+    pub suppress_theta: usize,
+    /// Peak suppression half-size along ρ (bins).
+    pub suppress_rho: usize,
+    /// Largest gap (px along the line) bridged inside one segment.
+    pub fill_gap: f32,
+    /// Shortest segment kept (px).
+    pub min_length: f32,
+    /// Largest distance (px) of a segment's endpoints from another's line for a merge.
+    pub merge_distance: f32,
+    /// Largest angle (degrees, unsigned) between merged segments.
+    pub merge_angle: f32,
+}
+
+impl HoughParams {
+    /// Defaults for 340x185 frames (thesis bins; the rest a documented choice).
+    pub const DEFAULT: Self = Self {
+        theta_step: 2.0,
+        rho_step: 3.0,
+        dir_window: 10.0,
+        min_votes: 15,
+        max_peaks: 40,
+        suppress_theta: 1,
+        suppress_rho: 1,
+        fill_gap: 5.0,
+        min_length: 15.0,
+        merge_distance: 2.0,
+        merge_angle: 5.0,
+    };
+}
+
+impl Default for HoughParams {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// Errors of [`segments`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum HoughError {
+    /// The accumulator does not fit the word scratch.
+    AccumulatorTooLarge {
+        /// Words needed.
+        needed: usize,
+        /// Words given.
+        given: usize,
+    },
+    /// The edge map is shorter than the frame.
+    EdgesTooShort {
+        /// Bytes needed.
+        needed: usize,
+        /// Bytes given.
+        given: usize,
+    },
+    /// θ or ρ step out of range.
+    BadBins,
+}
+
+impl core::fmt::Display for HoughError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            HoughError::AccumulatorTooLarge { needed, given } => write!(
+                f,
+                "Hough accumulator needs {needed} words, the scratch has {given}: coarser bins"
+            ),
+            HoughError::EdgesTooShort { needed, given } => {
+                write!(f, "edge map has {given} bytes, {needed} needed")
+            }
+            HoughError::BadBins => write!(f, "Hough theta/rho steps out of range"),
+        }
+    }
+}
+
+impl core::error::Error for HoughError {}
+
+/// What one run did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct HoughCounters {
+    /// Votes cast.
+    pub votes: u32,
+    /// Peaks taken.
+    pub peaks: u32,
+    /// Peak candidates dropped because the candidate list was full.
+    pub candidates_dropped: u32,
+    /// Unsuppressed peaks beyond `max_peaks`.
+    pub peaks_dropped: u32,
+    /// Segments beyond [`S_MAX`].
+    pub segments_dropped: u32,
+    /// Segments merged into another.
+    pub merged: u32,
+}
+
+/// The frame's segments (unoriented: the Gabor stage orients them).
+pub type Segments = heapless::Vec<Line, S_MAX>;
+
+/// Accumulator geometry for a frame.
+#[derive(Debug, Clone, Copy)]
+struct Geom {
+    n_theta: usize,
+    n_rho: usize,
+    /// Largest |ρ|.
+    r_max: f32,
+    inv_rho: f32,
+    rho_step: f32,
+    cx: f32,
+    cy: f32,
+    /// Half-window in θ bins.
+    k: usize,
+}
+
+impl Geom {
+    fn new(w: usize, h: usize, p: &HoughParams) -> Result<Self, HoughError> {
+        if !(p.theta_step >= 0.5 && p.theta_step <= 45.0 && p.rho_step >= 0.5 && p.rho_step <= 64.0)
+        {
+            return Err(HoughError::BadBins);
+        }
+        let n_theta = ((180.0 / p.theta_step + 0.5) as usize).clamp(1, THETA_BINS_MAX);
+        let cx = (w as f32 - 1.0) * 0.5;
+        let cy = (h as f32 - 1.0) * 0.5;
+        let r_max = math::hypot(cx, cy);
+        let n_rho = (2.0 * r_max / p.rho_step) as usize + 1;
+        let step = 180.0 / n_theta as f32;
+        let k = if p.dir_window >= 90.0 {
+            n_theta
+        } else {
+            (math::ceil(math::clamp(p.dir_window, 0.0, 90.0) / step) as usize).min(n_theta)
+        };
+        Ok(Self {
+            n_theta,
+            n_rho,
+            r_max,
+            inv_rho: 1.0 / p.rho_step,
+            rho_step: p.rho_step,
+            cx,
+            cy,
+            k,
+        })
+    }
+
+    /// The bins a pixel of direction bin `d` votes for: (first θ index, count).
+    #[inline]
+    fn window(&self, d: u8) -> (usize, usize) {
+        if 2 * self.k + 1 >= self.n_theta {
+            return (0, self.n_theta);
+        }
+        // gradient angle d·π/64 → nearest θ bin
+        let c = (d as usize * self.n_theta + canny::DIR_BINS / 2) / canny::DIR_BINS;
+        ((c + self.n_theta - self.k) % self.n_theta, 2 * self.k + 1)
+    }
+
+    #[inline]
+    fn rho_bin(&self, rho: f32) -> usize {
+        // rho + r_max ≥ 0 up to rounding; `as` saturates negatives to 0
+        (((rho + self.r_max) * self.inv_rho) as usize).min(self.n_rho - 1)
+    }
+
+    /// Whether θ bin `t` is in the window of direction bin `d`.
+    #[inline]
+    fn in_window(&self, d: u8, t: usize) -> bool {
+        let (s, n) = self.window(d);
+        (t + self.n_theta - s) % self.n_theta < n
+    }
+}
+
+/// Extracts line segments from `edges` (the [`crate::canny`] byte map of a `w`×`h`
+/// frame) into `out` (cleared first), using `words` for the accumulator. Marks the
+/// pixels of extracted segments in `edges` as used (they stop being
+/// [`canny::is_edge`]).
+pub fn segments(
+    edges: &mut [u8],
+    w: usize,
+    h: usize,
+    p: &HoughParams,
+    words: &mut [u32],
+    out: &mut Segments,
+) -> Result<HoughCounters, HoughError> {
+    out.clear();
+    let n = w * h;
+    if edges.len() < n {
+        return Err(HoughError::EdgesTooShort {
+            needed: n,
+            given: edges.len(),
+        });
+    }
+    let g = Geom::new(w, h, p)?;
+    let cells = g.n_theta * g.n_rho;
+    let Some(acc) = words.get_mut(..cells) else {
+        return Err(HoughError::AccumulatorTooLarge {
+            needed: cells,
+            given: words.len(),
+        });
+    };
+    let mut c = HoughCounters::default();
+    // θ tables
+    let mut cs = [0.0f32; THETA_BINS_MAX];
+    let mut sn = [0.0f32; THETA_BINS_MAX];
+    for t in 0..g.n_theta {
+        let th = t as f32 * core::f32::consts::PI / g.n_theta as f32;
+        let (s, co) = math::sin_cos(th);
+        if let (Some(a), Some(b)) = (cs.get_mut(t), sn.get_mut(t)) {
+            *a = co;
+            *b = s;
+        }
+    }
+    // 1. vote
+    acc.iter_mut().for_each(|v| *v = 0);
+    for y in 0..h {
+        let yc = y as f32 - g.cy;
+        let Some(row) = edges.get(y * w..y * w + w) else {
+            continue;
+        };
+        for (x, &e) in row.iter().enumerate() {
+            if e & 0xC0 != EDGE {
+                continue;
+            }
+            let xc = x as f32 - g.cx;
+            let (s, cnt) = g.window(canny::direction(e));
+            for j in 0..cnt {
+                let mut t = s + j;
+                if t >= g.n_theta {
+                    t -= g.n_theta;
+                }
+                let (Some(&ct), Some(&st)) = (cs.get(t), sn.get(t)) else {
+                    continue;
+                };
+                let r = g.rho_bin(xc * ct + yc * st);
+                if let Some(a) = acc.get_mut(t * g.n_rho + r) {
+                    *a += 1;
+                }
+            }
+            c.votes = c.votes.saturating_add(cnt as u32);
+        }
+    }
+    // 2. peaks
+    let mut cand: heapless::Vec<(u32, u16, u16), C_MAX> = heapless::Vec::new();
+    let mut bar = p.min_votes.max(1);
+    let at = |acc: &[u32], t: isize, r: isize| -> u32 {
+        // θ wraps with ρ mirrored
+        let (t, r) = if t < 0 {
+            (t + g.n_theta as isize, g.n_rho as isize - 1 - r)
+        } else if t >= g.n_theta as isize {
+            (t - g.n_theta as isize, g.n_rho as isize - 1 - r)
+        } else {
+            (t, r)
+        };
+        if r < 0 || r >= g.n_rho as isize {
+            return 0;
+        }
+        acc.get(t as usize * g.n_rho + r as usize)
+            .copied()
+            .unwrap_or(0)
+    };
+    for t in 0..g.n_theta {
+        for r in 0..g.n_rho {
+            let v = acc.get(t * g.n_rho + r).copied().unwrap_or(0);
+            if v < bar {
+                continue;
+            }
+            let (ti, ri) = (t as isize, r as isize);
+            let mut is_max = true;
+            'nb: for dt in -1..=1isize {
+                for dr in -1..=1isize {
+                    if (dt, dr) != (0, 0) && at(acc, ti + dt, ri + dr) > v {
+                        is_max = false;
+                        break 'nb;
+                    }
+                }
+            }
+            if !is_max {
+                continue;
+            }
+            if cand.is_full() {
+                // keep the stronger half, raise the bar
+                cand.sort_unstable_by(|a, b| b.cmp(a));
+                let keep = C_MAX / 2;
+                c.candidates_dropped = c
+                    .candidates_dropped
+                    .saturating_add((cand.len() - keep) as u32);
+                cand.truncate(keep);
+                bar = cand.last().map_or(bar, |l| l.0.saturating_add(1)).max(bar);
+                if v < bar {
+                    c.candidates_dropped = c.candidates_dropped.saturating_add(1);
+                    continue;
+                }
+            }
+            let _ = cand.push((v, t as u16, r as u16));
+        }
+    }
+    cand.sort_unstable_by(|a, b| b.cmp(a));
+    let mut peaks: heapless::Vec<(u16, u16), P_MAX> = heapless::Vec::new();
+    let cap = p.max_peaks.min(P_MAX);
+    let (st, sr) = (p.suppress_theta as isize, p.suppress_rho as isize);
+    for &(_, t, r) in cand.iter() {
+        let suppressed = peaks.iter().any(|&(pt, pr)| {
+            let mut dt = t as isize - pt as isize;
+            let mut rr = r as isize;
+            let nt = g.n_theta as isize;
+            if dt > nt / 2 {
+                dt -= nt;
+                rr = g.n_rho as isize - 1 - rr;
+            } else if dt < -nt / 2 {
+                dt += nt;
+                rr = g.n_rho as isize - 1 - rr;
+            }
+            dt.abs() <= st && (rr - pr as isize).abs() <= sr
+        });
+        if suppressed {
+            continue;
+        }
+        if peaks.len() >= cap {
+            c.peaks_dropped = c.peaks_dropped.saturating_add(1);
+            continue;
+        }
+        let _ = peaks.push((t, r));
+    }
+    c.peaks = peaks.len() as u32;
+    // 3. segments along each peak
+    for &(t, r) in peaks.iter() {
+        let t = t as usize;
+        let (Some(&ct), Some(&st)) = (cs.get(t), sn.get(t)) else {
+            continue;
+        };
+        let band = Band {
+            g: &g,
+            t,
+            r: r as usize,
+            ct,
+            st,
+            w,
+            h,
+        };
+        band.extract(edges, p, out, &mut c);
+    }
+    // 4. merge
+    merge(out, p, &mut c);
+    Ok(c)
+}
+
+/// The pixels whose vote for θ bin `t` fell in ρ bin `r`.
+struct Band<'a> {
+    g: &'a Geom,
+    t: usize,
+    r: usize,
+    ct: f32,
+    st: f32,
+    w: usize,
+    h: usize,
+}
+
+/// A run of member pixels being collected.
+#[derive(Default)]
+struct Run {
+    n: u32,
+    /// first and last member pixel
+    first: (f32, f32),
+    last: (f32, f32),
+    /// major-axis coordinate of the first and last member
+    s0: usize,
+    s1: usize,
+    /// sums relative to `first`
+    sx: f32,
+    sy: f32,
+    sxx: f32,
+    sxy: f32,
+    syy: f32,
+}
+
+impl Run {
+    fn add(&mut self, x: f32, y: f32, s: usize) {
+        if self.n == 0 {
+            self.first = (x, y);
+            self.s0 = s;
+        }
+        self.last = (x, y);
+        self.s1 = s;
+        let (dx, dy) = (x - self.first.0, y - self.first.1);
+        self.n += 1;
+        self.sx += dx;
+        self.sy += dy;
+        self.sxx += dx * dx;
+        self.sxy += dx * dy;
+        self.syy += dy * dy;
+    }
+
+    /// Total-least-squares line through the members, between the projections of the
+    /// first and last member.
+    fn fit(&self) -> Option<Line> {
+        if self.n < 2 {
+            return None;
+        }
+        let n = self.n as f32;
+        let (mx, my) = (self.sx / n, self.sy / n);
+        let cxx = self.sxx / n - mx * mx;
+        let cxy = self.sxy / n - mx * my;
+        let cyy = self.syy / n - my * my;
+        // principal direction: angle ½ atan2(2 cxy, cxx − cyy)
+        let a = 0.5 * math::atan2(2.0 * cxy, cxx - cyy);
+        let (s, c) = math::sin_cos(a);
+        let (ox, oy) = (self.first.0 + mx, self.first.1 + my);
+        let proj = |p: (f32, f32)| (p.0 - ox) * c + (p.1 - oy) * s;
+        let (t0, t1) = (proj(self.first), proj(self.last));
+        let l = Line::new(ox + t0 * c, oy + t0 * s, ox + t1 * c, oy + t1 * s);
+        l.is_finite().then_some(l)
+    }
+}
+
+impl Band<'_> {
+    /// Whether (x, y) is an unused edge pixel whose vote for θ bin `t` fell in bin `r`.
+    #[inline]
+    fn member(&self, e: u8, x: usize, y: usize) -> bool {
+        if e & 0xC0 != EDGE || !self.g.in_window(canny::direction(e), self.t) {
+            return false;
+        }
+        let rho = (x as f32 - self.g.cx) * self.ct + (y as f32 - self.g.cy) * self.st;
+        self.g.rho_bin(rho) == self.r
+    }
+
+    /// Along-line major axis: x when the line is closer to horizontal.
+    fn along_x(&self) -> bool {
+        // line direction (−sin θ, cos θ)
+        math::abs(self.st) >= math::abs(self.ct)
+    }
+
+    /// The minor-axis range (inclusive) holding the band's pixels at major-axis
+    /// coordinate `s`, with a pixel of slack each side.
+    fn cross_range(&self, s: usize) -> (usize, usize) {
+        let g = self.g;
+        let lo = self.r as f32 * g.rho_step - g.r_max;
+        let hi = lo + g.rho_step;
+        // solve ρ = a·ct + b·st for the minor coordinate
+        let (sm, cm, extent, c_minor) = if self.along_x() {
+            (s as f32 - g.cx, self.ct, self.h, g.cy)
+        } else {
+            (s as f32 - g.cy, self.st, self.w, g.cx)
+        };
+        let denom = if self.along_x() { self.st } else { self.ct };
+        let a = (lo - sm * cm) / denom + c_minor;
+        let b = (hi - sm * cm) / denom + c_minor;
+        let (a, b) = if a <= b { (a, b) } else { (b, a) };
+        // one pixel of slack each side: membership is decided exactly by `member`
+        let from = math::clamp(math::floor(a) - 1.0, 0.0, extent as f32 - 1.0) as usize;
+        let to = math::clamp(math::ceil(b) + 1.0, 0.0, extent as f32 - 1.0) as usize;
+        (from, to)
+    }
+
+    fn extract(
+        &self,
+        edges: &mut [u8],
+        p: &HoughParams,
+        out: &mut Segments,
+        c: &mut HoughCounters,
+    ) {
+        let along_x = self.along_x();
+        let major = if along_x { self.w } else { self.h };
+        // distance along the line per major-axis step (≤ √2)
+        let per = 1.0 / math::abs(if along_x { self.st } else { self.ct }).max(0.5);
+        let mut run = Run::default();
+        for s in 0..major {
+            let (from, to) = self.cross_range(s);
+            for m in from..=to {
+                let (x, y) = if along_x { (s, m) } else { (m, s) };
+                let e = edges.get(y * self.w + x).copied().unwrap_or(0);
+                if !self.member(e, x, y) {
+                    continue;
+                }
+                // a gap longer than fill_gap ends the run
+                if run.n > 0 && s > run.s1 && (s - run.s1) as f32 * per > p.fill_gap {
+                    self.close(&run, edges, p, out, c);
+                    run = Run::default();
+                }
+                run.add(x as f32, y as f32, s);
+            }
+        }
+        if run.n > 0 {
+            self.close(&run, edges, p, out, c);
+        }
+    }
+
+    fn close(
+        &self,
+        run: &Run,
+        edges: &mut [u8],
+        p: &HoughParams,
+        out: &mut Segments,
+        c: &mut HoughCounters,
+    ) {
+        let Some(l) = run.fit() else { return };
+        if l.length().is_nan() || l.length() < p.min_length {
+            return;
+        }
+        if out.push(l).is_err() {
+            c.segments_dropped = c.segments_dropped.saturating_add(1);
+            return;
+        }
+        // mark the run's members used
+        for s in run.s0..=run.s1 {
+            let (from, to) = self.cross_range(s);
+            for m in from..=to {
+                let (x, y) = if self.along_x() { (s, m) } else { (m, s) };
+                let i = y * self.w + x;
+                let e = edges.get(i).copied().unwrap_or(0);
+                if self.member(e, x, y) {
+                    if let Some(b) = edges.get_mut(i) {
+                        *b = USED | canny::direction(e);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Step 4: merges segments of one edge, longest first.
+fn merge(segs: &mut Segments, p: &HoughParams, c: &mut HoughCounters) {
+    segs.sort_unstable_by(|a, b| {
+        b.length()
+            .partial_cmp(&a.length())
+            .unwrap_or(core::cmp::Ordering::Equal)
+    });
+    let ca = math::cos(p.merge_angle * (core::f32::consts::PI / 180.0));
+    let mut alive = [true; S_MAX];
+    let n = segs.len();
+    for i in 0..n {
+        if !alive.get(i).copied().unwrap_or(false) {
+            continue;
+        }
+        for j in i + 1..n {
+            if !alive.get(j).copied().unwrap_or(false) {
+                continue;
+            }
+            let (Some(&a), Some(&b)) = (segs.get(i), segs.get(j)) else {
+                continue;
+            };
+            if let Some(m) = try_merge(&a, &b, ca, p) {
+                if let Some(s) = segs.get_mut(i) {
+                    *s = m;
+                }
+                if let Some(f) = alive.get_mut(j) {
+                    *f = false;
+                }
+                c.merged = c.merged.saturating_add(1);
+            }
+        }
+    }
+    let mut k = 0;
+    for i in 0..n {
+        if alive.get(i).copied().unwrap_or(false) {
+            if let Some(&s) = segs.get(i) {
+                if let Some(d) = segs.get_mut(k) {
+                    *d = s;
+                }
+                k += 1;
+            }
+        }
+    }
+    segs.truncate(k);
+}
+
+/// `a` (the longer) and `b` as one segment along `a`'s line, when they are one edge.
+fn try_merge(a: &Line, b: &Line, cos_max: f32, p: &HoughParams) -> Option<Line> {
+    let la = a.length();
+    let lb = b.length();
+    if la <= 0.0 || lb <= 0.0 {
+        return None;
+    }
+    let (dx, dy) = ((a.x2 - a.x1) / la, (a.y2 - a.y1) / la);
+    let (ex, ey) = ((b.x2 - b.x1) / lb, (b.y2 - b.y1) / lb);
+    if math::abs(dx * ex + dy * ey) < cos_max {
+        return None;
+    }
+    // distances of b's endpoints from a's line, and projections along it
+    let off = |x: f32, y: f32| {
+        let (rx, ry) = (x - a.x1, y - a.y1);
+        (rx * dx + ry * dy, math::abs(-rx * dy + ry * dx))
+    };
+    let (t1, d1) = off(b.x1, b.y1);
+    let (t2, d2) = off(b.x2, b.y2);
+    if d1 > p.merge_distance || d2 > p.merge_distance {
+        return None;
+    }
+    let (bl, bh) = if t1 <= t2 { (t1, t2) } else { (t2, t1) };
+    // gap between [0, la] and [bl, bh]
+    let gap = if bh < 0.0 {
+        -bh
+    } else if bl > la {
+        bl - la
+    } else {
+        0.0
+    };
+    if gap > p.fill_gap {
+        return None;
+    }
+    let lo = bl.min(0.0);
+    let hi = bh.max(la);
+    Some(Line::new(
+        a.x1 + lo * dx,
+        a.y1 + lo * dy,
+        a.x1 + hi * dx,
+        a.y1 + hi * dy,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::canny::{canny, scratch_words, CannyParams};
+
+    const W: usize = 120;
+    const H: usize = 90;
+
+    fn detect_lines(img: &[u8], p: &HoughParams) -> (Segments, HoughCounters) {
+        let mut words = [0u32; scratch_words(W, H)];
+        let mut edges = [0u8; W * H];
+        let cp = CannyParams::absolute(1.5, 4.0, 10.0);
+        canny(img, W, H, &cp, &mut words, &mut edges).unwrap();
+        let mut out = Segments::new();
+        let c = segments(&mut edges, W, H, p, &mut words, &mut out).unwrap();
+        (out, c)
+    }
+
+    fn near(l: &Line, x1: f32, y1: f32, x2: f32, y2: f32, tol: f32) -> bool {
+        let d = |a: f32, b: f32, c: f32, d: f32| math::hypot(a - c, b - d);
+        (d(l.x1, l.y1, x1, y1) < tol && d(l.x2, l.y2, x2, y2) < tol)
+            || (d(l.x1, l.y1, x2, y2) < tol && d(l.x2, l.y2, x1, y1) < tol)
+    }
+
+    #[test]
+    fn one_long_horizontal_step_gives_one_segment_with_its_endpoints() {
+        // bright below y = 40 between x = 20 and 100 (anti-aliased row 40 = mid value)
+        let mut img = [30u8; W * H];
+        for y in 40..H {
+            for x in 20..100 {
+                img[y * W + x] = if y == 40 { 55 } else { 80 };
+            }
+        }
+        let (segs, c) = detect_lines(&img, &HoughParams::DEFAULT);
+        assert!(c.peaks >= 1);
+        let found = segs
+            .iter()
+            .filter(|l| near(l, 20.0, 40.0, 99.0, 40.0, 4.0))
+            .count();
+        assert_eq!(found, 1, "{segs:?}");
+    }
+
+    #[test]
+    fn a_diagonal_line_is_found_with_subpixel_fit() {
+        // a thin bright line from (10, 10) to (100, 70), drawn anti-aliased
+        let mut img = [20u8; W * H];
+        let (x1, y1, x2, y2) = (10.0f32, 10.0f32, 100.0f32, 70.0f32);
+        let len = math::hypot(x2 - x1, y2 - y1);
+        let (dx, dy) = ((x2 - x1) / len, (y2 - y1) / len);
+        for y in 0..H {
+            for x in 0..W {
+                let (rx, ry) = (x as f32 - x1, y as f32 - y1);
+                let t = rx * dx + ry * dy;
+                let d = math::abs(-rx * dy + ry * dx);
+                if (0.0..=len).contains(&t) && d < 3.0 {
+                    img[y * W + x] = 90;
+                }
+            }
+        }
+        let (segs, _) = detect_lines(&img, &HoughParams::DEFAULT);
+        // the two sides of the 6 px wide band, each parallel to it at distance ≈ 3
+        let par = segs
+            .iter()
+            .filter(|l| {
+                let c = (l.x2 - l.x1) * dx + (l.y2 - l.y1) * dy;
+                math::abs(c) / l.length() > 0.995 && l.length() > 60.0
+            })
+            .count();
+        assert!(par >= 2, "{segs:?}");
+    }
+
+    #[test]
+    fn gap_below_fill_gap_is_bridged_and_above_is_not() {
+        let mk = |gap: usize| {
+            let mut img = [30u8; W * H];
+            for y in 45..H {
+                for x in 10..110 {
+                    if !(60..60 + gap).contains(&x) {
+                        img[y * W + x] = 90;
+                    }
+                }
+            }
+            img
+        };
+        let p = HoughParams {
+            fill_gap: 8.0,
+            ..HoughParams::DEFAULT
+        };
+        // the step's edge line has a hole where the bright region is interrupted; the
+        // vertical edges of the hole are other lines
+        let horiz = |segs: &Segments| {
+            segs.iter()
+                .filter(|l| math::abs(l.y2 - l.y1) < 2.0 && math::abs(l.y1 - 44.5) < 2.0)
+                .map(|l| math::abs(l.x2 - l.x1))
+                .fold(0.0f32, f32::max)
+        };
+        let (s_small, _) = detect_lines(&mk(3), &p);
+        assert!(horiz(&s_small) > 90.0, "{s_small:?}");
+        let (s_big, _) = detect_lines(&mk(20), &p);
+        assert!(horiz(&s_big) < 60.0, "{s_big:?}");
+    }
+
+    #[test]
+    fn merge_joins_overlapping_collinear_segments() {
+        let mut s = Segments::new();
+        s.push(Line::new(0.0, 10.0, 50.0, 10.5)).unwrap();
+        s.push(Line::new(40.0, 10.4, 90.0, 11.0)).unwrap();
+        s.push(Line::new(0.0, 40.0, 50.0, 40.0)).unwrap(); // parallel, far
+        s.push(Line::new(60.0, 0.0, 60.0, 80.0)).unwrap(); // perpendicular
+        let mut c = HoughCounters::default();
+        merge(&mut s, &HoughParams::DEFAULT, &mut c);
+        assert_eq!(c.merged, 1);
+        assert_eq!(s.len(), 3);
+        assert!(s.iter().any(|l| l.length() > 85.0));
+    }
+
+    #[test]
+    fn noise_and_checkerboard_are_bounded_and_counted() {
+        let mut img = [0u8; W * H];
+        let mut st = 5u32;
+        for v in img.iter_mut() {
+            st = st.wrapping_mul(1664525).wrapping_add(1013904223);
+            *v = (st >> 24) as u8;
+        }
+        let p = HoughParams {
+            min_votes: 3,
+            min_length: 3.0,
+            dir_window: 90.0,
+            ..HoughParams::DEFAULT
+        };
+        let (segs, c) = detect_lines(&img, &p);
+        assert!(segs.len() <= S_MAX);
+        assert!(c.peaks as usize <= p.max_peaks);
+        assert!(c.peaks_dropped > 0 || c.candidates_dropped > 0);
+        let mut chk = [0u8; W * H];
+        for y in 0..H {
+            for x in 0..W {
+                chk[y * W + x] = if (x / 4 + y / 4) % 2 == 0 { 255 } else { 0 };
+            }
+        }
+        let (segs, c) = detect_lines(&chk, &p);
+        assert!(segs.len() <= S_MAX);
+        assert!(c.peaks as usize <= p.max_peaks);
+    }
+
+    #[test]
+    fn too_fine_bins_are_an_error_not_a_panic() {
+        let mut edges = [0u8; W * H];
+        let mut words = [0u32; 100];
+        let mut out = Segments::new();
+        let e = segments(
+            &mut edges,
+            W,
+            H,
+            &HoughParams::DEFAULT,
+            &mut words,
+            &mut out,
+        );
+        assert!(matches!(e, Err(HoughError::AccumulatorTooLarge { .. })));
+        let p = HoughParams {
+            theta_step: 0.0,
+            ..HoughParams::DEFAULT
+        };
+        let mut words = [0u32; 40000];
+        assert_eq!(
+            segments(&mut edges, W, H, &p, &mut words, &mut out),
+            Err(HoughError::BadBins)
+        );
+    }
+}
