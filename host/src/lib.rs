@@ -8,6 +8,7 @@ pub mod cli;
 pub mod config;
 pub mod demo;
 pub mod eval;
+pub mod plot;
 pub mod replay;
 pub mod run;
 pub mod soak;
