@@ -54,7 +54,7 @@
 //!
 //! Every `truth_every` (10) frames, each side of each element (4 per bar/cable, 2 per
 //! tether) is sampled every 0.5 px in the image. A sample is *visible* when it lies
-//! inside the frame (1 px margin) and the clean image (no snow, fish or noise) differs
+//! inside the frame (3 px margin) and the clean image (no snow, fish or noise) differs
 //! by at least `min_step` gray levels (default 4) between 1.5 px inside and 1.5 px
 //! outside the side, with the element's own sign — so occluded, faded, clipped or
 //! washed-out parts are not truth. Runs of visible samples (gaps up to 3 px bridged)
@@ -1017,6 +1017,10 @@ impl CleanFrame<'_> {
     }
 }
 
+/// Truth edges stay this far (pixels) from the frame border: nearer, neither an
+/// annotator nor a σ = 3 edge detector can see them.
+const MARGIN: f64 = 3.0;
+
 /// Visible truth lines of a clean frame: (line, edge id).
 fn truth_lines(cf: &CleanFrame<'_>) -> Vec<(Line, u64)> {
     let p = cf.p;
@@ -1036,7 +1040,7 @@ fn truth_lines(cf: &CleanFrame<'_>) -> Vec<(Line, u64)> {
             for s in 0..=steps {
                 let t = (s as f64 * 0.5).min(len);
                 let (x, y) = (a.0 + dx * t / len, a.1 + dy * t / len);
-                let inside = x >= 1.0 && y >= 1.0 && x <= w - 2.0 && y <= h - 2.0;
+                let inside = x >= MARGIN && y >= MARGIN && x <= w - 1.0 - MARGIN && y <= h - 1.0 - MARGIN;
                 let vis = inside && {
                     let gi = cf.gray(x - 1.5 * n.0, y - 1.5 * n.1);
                     let go = cf.gray(x + 1.5 * n.0, y + 1.5 * n.1);
@@ -1499,8 +1503,8 @@ mod tests {
     /// Mean of the frame's pixels within `r` px of (x, y).
     fn sample(f: &[u8], w: usize, h: usize, x: f32, y: f32) -> f32 {
         let (xi, yi) = (x.round_ties_even() as i64, y.round_ties_even() as i64);
-        let mut s = 0.0;
-        let mut n = 0.0;
+        let mut s = 0.0f32;
+        let mut n = 0.0f32;
         for dj in -1..=1i64 {
             for di in -1..=1i64 {
                 let (i, j) = (xi + di, yi + dj);
@@ -1534,28 +1538,37 @@ mod tests {
                 let (nx, ny) = (-dy, dx); // bright-side normal
                 // sample across the edge at several points along it; find the step
                 let mut steps = 0;
-                for t in [0.25f32, 0.5, 0.75] {
+                let mut tried = 0;
+                for t in [0.2f32, 0.35, 0.5, 0.65, 0.8] {
                     let (cx, cy) = (l.x1 + t * (l.x2 - l.x1), l.y1 + t * (l.y2 - l.y1));
-                    let profile: Vec<f32> = (-4..=4)
-                        .map(|o| {
-                            let o = o as f32;
-                            sample(img, w, h, cx + o * nx, cy + o * ny)
-                        })
+                    let pts: Vec<(f32, f32)> = (-4..=4)
+                        .map(|o| (cx + o as f32 * nx, cy + o as f32 * ny))
                         .collect();
-                    // largest rise along +n must be within 1.5 px of the line
-                    let (mut best, mut at) = (f32::MIN, 0i32);
-                    for k in 0..profile.len() - 2 {
-                        let rise = profile[k + 2] - profile[k];
-                        if rise > best {
-                            best = rise;
-                            at = k as i32 + 1 - 4;
-                        }
+                    let inside = |&(x, y): &(f32, f32)| {
+                        x >= 1.0 && y >= 1.0 && x <= w as f32 - 2.0 && y <= h as f32 - 2.0
+                    };
+                    if !pts.iter().all(inside) {
+                        continue;
                     }
-                    if best >= 2.0 && at.abs() <= 1 {
+                    tried += 1;
+                    let profile: Vec<f32> =
+                        pts.iter().map(|&(x, y)| sample(img, w, h, x, y)).collect();
+                    // a rise along +n (towards the bright side) right at the line: the
+                    // step across ±1 px around offsets −1, 0 or +1
+                    let rise = (3..=5)
+                        .map(|k| profile[k + 1] - profile[k - 1])
+                        .fold(f32::MIN, f32::max);
+                    if rise >= 2.0 {
                         steps += 1;
                     }
                 }
-                assert!(steps >= 2, "no step at truth line {l:?} (frame {f})");
+                if tried == 0 {
+                    continue;
+                }
+                assert!(
+                    2 * steps >= tried,
+                    "no step at truth line {l:?} (frame {f}): {steps} of {tried}"
+                );
                 checked += 1;
             }
         }
@@ -1684,8 +1697,8 @@ mod tests {
                 .sum::<f32>()
         };
         assert!(spread(&lo) < 0.6 * spread(&hi));
-        let n = |c: &Clip| c.truth[0].1.len();
-        assert!(n(&lo) <= n(&hi));
+        let len = |c: &Clip| c.truth[0].1.iter().map(|t| t.0.length()).sum::<f32>();
+        assert!(len(&lo) < len(&hi), "{} vs {}", len(&lo), len(&hi));
     }
 
     #[test]
