@@ -112,7 +112,11 @@ impl fmt::Display for EvalError {
                 line,
                 field,
                 reason,
-            } => write!(f, "{} line {line}, field `{field}`: {reason}", file.display()),
+            } => write!(
+                f,
+                "{} line {line}, field `{field}`: {reason}",
+                file.display()
+            ),
             EvalError::Format { file, reason } => write!(f, "{}: {reason}", file.display()),
         }
     }
@@ -542,11 +546,7 @@ fn ratio(a: u64, b: u64) -> Option<f64> {
 
 /// Identity of each truth line, per annotated frame (same shape as `truth.frames`).
 fn truth_identities(truth: &Truth, assoc_tau: f32) -> (Vec<Vec<u64>>, &'static str) {
-    let all_ids = truth
-        .frames
-        .values()
-        .flatten()
-        .all(|t| t.edge_id.is_some());
+    let all_ids = truth.frames.values().flatten().all(|t| t.edge_id.is_some());
     if all_ids {
         let ids = truth
             .frames
@@ -745,7 +745,9 @@ pub fn main(args: EvalArgs) -> CliResult {
         (None, None) => TAU_AT_340,
     };
     if !(tau.is_finite() && tau >= 0.0) {
-        return Err(CliError(format!("--tau must be a finite number ≥ 0, not {tau}")));
+        return Err(CliError(format!(
+            "--tau must be a finite number ≥ 0, not {tau}"
+        )));
     }
     let assoc_tau = args.assoc_tau.unwrap_or(ASSOC_TAU_FACTOR * tau);
     let truth = read_truth(&args.truth)?;
@@ -756,10 +758,7 @@ pub fn main(args: EvalArgs) -> CliResult {
             args.truth.display()
         );
     } else if !system.frames.is_empty()
-        && !system
-            .frames
-            .keys()
-            .any(|f| truth.frames.contains_key(f))
+        && !system.frames.keys().any(|f| truth.frames.contains_key(f))
     {
         eprintln!(
             "snowline eval: note: no frame of {} is annotated in {} (frame numbers start at 0 in both?)",
@@ -773,8 +772,12 @@ pub fn main(args: EvalArgs) -> CliResult {
             .map_err(|e| CliError(format!("writing {}: {e}", p.display())))?;
     }
     if let Some(p) = &args.plot {
-        crate::plot::errors_over_time(p, "errors per annotated frame", &[("system", &score.per_frame)])
-            .map_err(|e| CliError(format!("writing {}: {e}", p.display())))?;
+        crate::plot::errors_over_time(
+            p,
+            "errors per annotated frame",
+            &[("system", &score.per_frame)],
+        )
+        .map_err(|e| CliError(format!("writing {}: {e}", p.display())))?;
     }
     println!("{}", serde_json::to_string(&score)?);
     Ok(0)
@@ -925,7 +928,10 @@ mod tests {
         }
         let sc = score(&s, &t, 3.0);
         assert_eq!((sc.truth, sc.tp, sc.fp, sc.fn_), (4, 4, 0, 0));
-        assert_eq!((sc.precision, sc.recall, sc.f1), (Some(1.0), Some(1.0), Some(1.0)));
+        assert_eq!(
+            (sc.precision, sc.recall, sc.f1),
+            (Some(1.0), Some(1.0), Some(1.0))
+        );
         assert_eq!(sc.track.identity_switches, Some(0));
         assert_eq!(sc.track.mostly_tracked, 3);
         assert_eq!(sc.track.mota, Some(1.0));
@@ -960,7 +966,12 @@ mod tests {
         // track 1 on 0 and 10, nothing on 20, track 2 on 30 and 40
         let s = sys(
             LinesKind::Tracks,
-            &[(0, Some(1), e), (10, Some(1), e), (30, Some(2), e), (40, Some(2), e)],
+            &[
+                (0, Some(1), e),
+                (10, Some(1), e),
+                (30, Some(2), e),
+                (40, Some(2), e),
+            ],
         );
         let sc = score(&s, &t, 3.0);
         assert_eq!(sc.track.identity_switches, Some(1));
@@ -990,11 +1001,14 @@ mod tests {
         let p = Path::new("x.csv");
         let e = parse_truth("frame,x1,y1,x2,y2\n0,1,2,3,4\n5,1,abc,3,4\n", p).unwrap_err();
         let m = e.to_string();
-        assert!(m.contains("x.csv") && m.contains("line 3") && m.contains("y1"), "{m}");
+        assert!(
+            m.contains("x.csv") && m.contains("line 3") && m.contains("y1"),
+            "{m}"
+        );
         let e = parse_truth("frame,x1,y1,x2,y2\n0,1,,3,4\n", p).unwrap_err();
         assert!(e.to_string().contains("line 2"), "{e}");
-        let e = parse_lines("frame,track_id,x1,y1,x2,y2,strength\n1,-2,0,0,1,1,0\n", p)
-            .unwrap_err();
+        let e =
+            parse_lines("frame,track_id,x1,y1,x2,y2,strength\n1,-2,0,0,1,1,0\n", p).unwrap_err();
         assert!(e.to_string().contains("track_id"), "{e}");
         let e = parse_lines("1,2,3\n", p).unwrap_err();
         assert!(e.to_string().contains("3 fields"), "{e}");
@@ -1008,9 +1022,16 @@ mod tests {
     fn readers_do_not_panic_on_garbage() {
         let p = Path::new("g.csv");
         let samples = [
-            "", "\n\n", "frame", "frame,x1,y1,x2,y2,strength\n,,,,,\n", ",,,,\n", "\u{feff}x",
-            "frame,track_id,x1,y1,x2,y2,strength\n1,2,3\n", "1,2,3,4,5,6,7,8\n",
-            "frame,x1,y1,x2,y2\n99999999999999999999999,1,1,1,1\n", "\r\n\r\n0,1,2,3,4\r\n",
+            "",
+            "\n\n",
+            "frame",
+            "frame,x1,y1,x2,y2,strength\n,,,,,\n",
+            ",,,,\n",
+            "\u{feff}x",
+            "frame,track_id,x1,y1,x2,y2,strength\n1,2,3\n",
+            "1,2,3,4,5,6,7,8\n",
+            "frame,x1,y1,x2,y2\n99999999999999999999999,1,1,1,1\n",
+            "\r\n\r\n0,1,2,3,4\r\n",
         ];
         for s in samples {
             let _ = parse_truth(s, p);
@@ -1039,8 +1060,17 @@ mod tests {
         let sc = score(&SystemLines::empty(LinesKind::Tracks), &t, 3.0);
         let v: serde_json::Value = serde_json::to_value(&sc).unwrap();
         for k in [
-            "truth", "tp", "fp", "fn", "fp_rate", "fn_rate", "precision", "recall", "f1",
-            "frames_scored", "fp_per_frame",
+            "truth",
+            "tp",
+            "fp",
+            "fn",
+            "fp_rate",
+            "fn_rate",
+            "precision",
+            "recall",
+            "f1",
+            "frames_scored",
+            "fp_per_frame",
         ] {
             assert!(v.get(k).is_some(), "missing {k}");
         }

@@ -324,6 +324,9 @@ struct Element {
     depth: f64,
 }
 
+/// A side of a placed element: start, end, outward unit normal.
+type Side = ((f64, f64), (f64, f64), (f64, f64));
+
 /// An element placed in the image for one frame.
 #[derive(Debug, Clone, Copy)]
 struct Placed {
@@ -376,7 +379,7 @@ impl Placed {
 
     /// The four sides as (p, q, outward normal): 0 the +v long side, 1 the −v long
     /// side, 2 the +u end, 3 the −u end.
-    fn sides(&self) -> [((f64, f64), (f64, f64), (f64, f64)); 4] {
+    fn sides(&self) -> [Side; 4] {
         let (ux, uy, vx, vy) = (self.ux, self.uy, -self.uy, self.ux);
         let (l, w) = (self.half_len, self.half_wid);
         let p = |a: f64, b: f64| (self.cx + a * ux + b * vx, self.cy + a * uy + b * vy);
@@ -607,8 +610,11 @@ fn camera_path(p: &SynthParams, rng: &mut Rng, n: usize) -> Vec<Cam> {
     let drift_sigma = 0.05 * k;
     for i in 0..=n {
         let t = i as f64 * sp;
-        let zoom = libm::exp(p.zoom_amplitude * libm::sin(std::f64::consts::TAU * t / zoom_period + zoom_phase));
-        let roll = p.roll_degrees.to_radians() * libm::sin(std::f64::consts::TAU * t / roll_period + roll_phase);
+        let zoom = libm::exp(
+            p.zoom_amplitude * libm::sin(std::f64::consts::TAU * t / zoom_period + zoom_phase),
+        );
+        let roll = p.roll_degrees.to_radians()
+            * libm::sin(std::f64::consts::TAU * t / roll_period + roll_phase);
         out.push(Cam {
             cx: x,
             cy: y,
@@ -769,7 +775,9 @@ impl Snow {
     /// Adds the particles (lit by `light`) to the linear image `img`.
     fn draw(&self, img: &mut [f64], w: usize, h: usize, light: &Lighting) {
         for q in &self.parts {
-            let fade = (q.age / 4.0).min(1.0).min(((q.life - q.age) / 4.0).max(0.0));
+            let fade = (q.age / 4.0)
+                .min(1.0)
+                .min(((q.life - q.age) / 4.0).max(0.0));
             if fade <= 0.0 {
                 continue;
             }
@@ -1027,7 +1035,11 @@ fn truth_lines(cf: &CleanFrame<'_>) -> Vec<(Line, u64)> {
     let (w, h) = (p.width as f64, p.height as f64);
     let mut out = Vec::new();
     for (ei, e) in cf.placed.iter().enumerate() {
-        let sign = if e.refl >= cf.refl_bed_level() { 1.0 } else { -1.0 };
+        let sign = if e.refl >= cf.refl_bed_level() {
+            1.0
+        } else {
+            -1.0
+        };
         for (si, (a, b, n)) in e.sides().iter().enumerate() {
             let (dx, dy) = (b.0 - a.0, b.1 - a.1);
             let len = libm::sqrt(dx * dx + dy * dy);
@@ -1040,7 +1052,8 @@ fn truth_lines(cf: &CleanFrame<'_>) -> Vec<(Line, u64)> {
             for s in 0..=steps {
                 let t = (s as f64 * 0.5).min(len);
                 let (x, y) = (a.0 + dx * t / len, a.1 + dy * t / len);
-                let inside = x >= MARGIN && y >= MARGIN && x <= w - 1.0 - MARGIN && y <= h - 1.0 - MARGIN;
+                let inside =
+                    x >= MARGIN && y >= MARGIN && x <= w - 1.0 - MARGIN && y <= h - 1.0 - MARGIN;
                 let vis = inside && {
                     let gi = cf.gray(x - 1.5 * n.0, y - 1.5 * n.1);
                     let go = cf.gray(x + 1.5 * n.0, y + 1.5 * n.1);
@@ -1117,7 +1130,10 @@ pub fn generate(p: &SynthParams) -> Result<Clip, String> {
     let mut gains = Vec::with_capacity(p.frames);
     let mut gain = 1.0f64;
     let mut mean_ref: Option<f64> = None;
-    let maps: Vec<Map> = cams.iter().map(|c| Map::of(c, w as f64, h as f64)).collect();
+    let maps: Vec<Map> = cams
+        .iter()
+        .map(|c| Map::of(c, w as f64, h as f64))
+        .collect();
     let mut refl = vec![0.0f64; npx];
     let mut lin = vec![0.0f64; npx];
     for k in 0..p.frames {
@@ -1410,8 +1426,14 @@ fn parse_size(s: &str) -> Result<(usize, usize), String> {
     let (a, b) = s
         .split_once(['x', 'X'])
         .ok_or_else(|| format!("`{s}` is not WxH"))?;
-    let w = a.trim().parse().map_err(|_| format!("`{a}` is not a width"))?;
-    let h = b.trim().parse().map_err(|_| format!("`{b}` is not a height"))?;
+    let w = a
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{a}` is not a width"))?;
+    let h = b
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{b}` is not a height"))?;
     Ok((w, h))
 }
 
@@ -1536,7 +1558,7 @@ mod tests {
                 assert!(len >= 10.0, "short truth line {l:?}");
                 let (dx, dy) = ((l.x2 - l.x1) / len, (l.y2 - l.y1) / len);
                 let (nx, ny) = (-dy, dx); // bright-side normal
-                // sample across the edge at several points along it; find the step
+                                          // sample across the edge at several points along it; find the step
                 let mut steps = 0;
                 let mut tried = 0;
                 for t in [0.2f32, 0.35, 0.5, 0.65, 0.8] {
@@ -1712,7 +1734,10 @@ mod tests {
 
     #[test]
     fn y4m_header_says_mono() {
-        assert_eq!(y4m_header(340, 185), "YUV4MPEG2 W340 H185 F30:1 Ip A1:1 C mono\n");
+        assert_eq!(
+            y4m_header(340, 185),
+            "YUV4MPEG2 W340 H185 F30:1 Ip A1:1 C mono\n"
+        );
     }
 
     #[test]
