@@ -499,6 +499,7 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
     let dir = std::env::temp_dir().join(format!("snowline-cortex-m7-{}", std::process::id()));
     let out_dir = dir.join("out");
     std::fs::create_dir_all(&out_dir).unwrap();
+    eprintln!("clips and firmware outputs in {}", dir.display());
     let (clip, bg) = synthetic_clip();
     let (clip_path, bg_path) = (dir.join("clip.y4m"), dir.join("background.y4m"));
     write_y4m(&clip_path, &clip);
