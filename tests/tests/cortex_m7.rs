@@ -29,6 +29,8 @@ const H: usize = 185;
 const CLIP_FRAMES: usize = 40;
 const BG_FRAMES: usize = 10;
 const SEED: u64 = 7;
+/// The firmware times the detector's steps on every this many frames.
+const PROFILE_EVERY: usize = 10;
 const TARGET: &str = "thumbv7em-none-eabihf";
 const MIB: u64 = 1 << 20;
 
@@ -510,6 +512,7 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
         out_dir.display().to_string(),
         format!("bg={}", bg_path.display()),
         format!("seed={SEED}"),
+        format!("profile={PROFILE_EVERY}"),
     ];
     let stdout = run_qemu(qemu_command(&elf_path, &args), Duration::from_secs(600));
     eprintln!("{stdout}");
@@ -562,6 +565,32 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
         report_value(&stdout, "instructions_per_frame_max")
     );
 
+    // the detector's steps, timed apart on some frames, add up to its stage
+    let steps = std::fs::read_to_string(out_dir.join("detect_steps.csv")).unwrap();
+    let mut sums = [0u64; 4];
+    let mut profiled = 0;
+    for row in steps.lines().skip(1) {
+        let v: Vec<u64> = row.split(',').map(|x| x.parse().unwrap()).collect();
+        let (parts, stage) = (v[1] + v[2] + v[3], v[5]);
+        assert!(
+            parts.abs_diff(stage) <= stage / 20 + 4_000,
+            "detector steps {parts} vs its stage {stage} (the profile's copy of detect's \
+             sequence in tests/cortex-m7/src/profile.rs has drifted): {row}"
+        );
+        for (s, x) in sums.iter_mut().zip([v[1], v[2], v[3], stage]) {
+            *s += x;
+        }
+        profiled += 1;
+    }
+    assert_eq!(profiled, CLIP_FRAMES.div_ceil(PROFILE_EVERY));
+    eprintln!(
+        "detector steps per profiled frame (mean): canny {}, hough {}, gabor {}, stage {}",
+        sums[0] / profiled as u64,
+        sums[1] / profiled as u64,
+        sums[2] / profiled as u64,
+        sums[3] / profiled as u64
+    );
+
     // memory: statics and the measured stack fit the 1 MiB the linker was given
     let state = report_value(&stdout, "state_bytes");
     let stack = report_value(&stdout, "stack_bytes");
@@ -579,7 +608,11 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
     check_budget(&[
         ("pipeline state (size_of on the target)", state, 0.0),
         ("static RAM (.data + .bss)", fp.static_ram(), 0.0),
-        ("input frame buffer (external RAM)", fp.extram, 0.0),
+        (
+            "external RAM (frame buffer, profile scratch)",
+            fp.extram,
+            0.0,
+        ),
         ("stack high-water mark", stack, 0.25),
         ("RAM used of 1,048,576", fp.static_ram() + stack, 0.01),
         ("flash: .text", fp.text, 0.15),

@@ -13,7 +13,9 @@
 //!   high-water mark, the state's size, totals.
 //!
 //! Arguments (QEMU `-semihosting-config ...,arg=...`; the first is the program name):
-//! `CLIP.y4m OUT_DIR [bg=BACKGROUND.y4m] [seed=N] [frames=N] [set=section.field=value]...`
+//! `CLIP.y4m OUT_DIR [bg=BACKGROUND.y4m] [seed=N] [frames=N] [profile=N]
+//! [set=section.field=value]...`; `profile=N` times the detector's steps every N-th
+//! frame into `OUT/detect_steps.csv` (see [`profile`]).
 //!
 //! See `docs/target.md` for the QEMU command line and the figures.
 
@@ -24,6 +26,7 @@
 
 mod clock;
 mod out;
+mod profile;
 mod stack;
 mod y4m;
 
@@ -31,6 +34,7 @@ use core::mem::MaybeUninit;
 
 use cortex_m_rt::entry;
 use semihosting::println;
+use snowline_core::image::ImageView;
 use snowline_core::ingest::Frame;
 use snowline_core::{report, Compact, Stage};
 
@@ -40,6 +44,9 @@ use crate::y4m::Y4m;
 
 /// Largest input frame the buffer holds: 720x576 (PAL) 4:2:0, all planes.
 const FRAME_BYTES: usize = 720 * 576 * 3 / 2;
+/// The Compact preset's frame and scratch sizes, for the detector profile's scratch.
+const PIX: usize = 340 * 185;
+const SCR: usize = snowline_core::preset::scratch_words(340, 185);
 
 /// What the command line asked for.
 struct Args<'a> {
@@ -48,6 +55,8 @@ struct Args<'a> {
     background: Option<&'a str>,
     seed: Option<u64>,
     max_frames: u64,
+    /// Profile the detector's steps every this many frames (0: never).
+    profile_every: u64,
 }
 
 /// Instructions of one frame: the four stages, the rest of `step`, and the total.
@@ -63,6 +72,14 @@ struct Split {
 #[link_section = ".extram.frame"]
 #[allow(unsafe_code)]
 static mut FRAME: MaybeUninit<[u8; FRAME_BYTES]> = MaybeUninit::uninit();
+
+/// Scratch of the detector profile ([`profile`]), in external RAM: not pipeline state.
+#[link_section = ".extram.profile_words"]
+#[allow(unsafe_code)]
+static mut PROFILE_WORDS: MaybeUninit<[u32; SCR]> = MaybeUninit::uninit();
+#[link_section = ".extram.profile_bytes"]
+#[allow(unsafe_code)]
+static mut PROFILE_BYTES: MaybeUninit<[u8; PIX]> = MaybeUninit::uninit();
 
 #[entry]
 fn main() -> ! {
@@ -91,6 +108,14 @@ fn main() -> ! {
     // this is the only reference to it that ever exists.
     let frame_cell = unsafe { &mut *(&raw mut FRAME) };
     let frame_buf: &'static mut [u8; FRAME_BYTES] = frame_cell.write([0; FRAME_BYTES]);
+    #[allow(unsafe_code, clippy::deref_addrof)]
+    // SAFETY: as for `FRAME`: named only here, in code that runs once.
+    let (prof_words, prof_bytes) = unsafe {
+        (
+            (*(&raw mut PROFILE_WORDS)).write([0; SCR]),
+            (*(&raw mut PROFILE_BYTES)).write([0; PIX]),
+        )
+    };
 
     let argv = match semihosting::experimental::env::args::<512>() {
         Ok(a) => a,
@@ -136,10 +161,15 @@ fn main() -> ! {
     let mut dets = FileOut::create(&Path::join(dir, "detections.csv"));
     let mut motion = FileOut::create(&Path::join(dir, "motion.csv"));
     let mut instr = FileOut::create(&Path::join(dir, "instructions.csv"));
+    let mut steps =
+        (args.profile_every > 0).then(|| FileOut::create(&Path::join(dir, "detect_steps.csv")));
     tracks.line(report::TRACKS_HEADER);
     dets.line(report::DETECTIONS_HEADER);
     motion.line(report::MOTION_HEADER);
     instr.line("frame,preprocess,motion,detect,track,other,total");
+    if let Some(f) = steps.as_mut() {
+        f.line("frame,canny,hough,gabor,segments,detect_stage");
+    }
 
     let setup_hwm = setup_stack.high_water();
     let frame_stack = stack::Probe::paint();
@@ -171,6 +201,18 @@ fn main() -> ! {
             split.other,
             split.total
         ));
+        if let Some(f) = steps.as_mut().filter(|_| frames % args.profile_every == 0) {
+            let (w, h) = (out.width, out.height);
+            let Ok(img) = ImageView::new(pipe.preprocessed(), w, h) else {
+                fail("preprocessed frame has the wrong size")
+            };
+            let p = &pipe.params().detect;
+            let d = profile::detect_split(img, p, prof_words, prof_bytes, &clock);
+            f.fmt(format_args!(
+                "{},{},{},{},{},{}\n",
+                frames, d.canny, d.hough, d.gabor, d.segments, split.stage[2]
+            ));
+        }
         for (s, x) in sum.stage.iter_mut().zip(split.stage) {
             *s += x;
         }
@@ -183,6 +225,9 @@ fn main() -> ! {
     dets.finish();
     motion.finish();
     instr.finish();
+    if let Some(f) = steps {
+        f.finish();
+    }
 
     let per = |x: u64| x.checked_div(frames).unwrap_or(0);
     println!("frames={}", frames);
@@ -250,6 +295,7 @@ fn parse_args<'a>(words: &[&'a str], pipe: &mut Compact) -> Args<'a> {
         background: None,
         seed: None,
         max_frames: u64::MAX,
+        profile_every: 0,
     };
     let mut positional = 0;
     for &w in words {
@@ -264,6 +310,10 @@ fn parse_args<'a>(words: &[&'a str], pipe: &mut Compact) -> Args<'a> {
             args.max_frames = v
                 .parse()
                 .unwrap_or_else(|_| fail("frames=N: N is not a number"));
+        } else if let Some(v) = w.strip_prefix("profile=") {
+            args.profile_every = v
+                .parse()
+                .unwrap_or_else(|_| fail("profile=N: N is not a number"));
         } else if let Some(v) = w.strip_prefix("set=") {
             let Some((key, value)) = v.split_once('=') else {
                 fail("set=section.field=value")
@@ -287,7 +337,7 @@ fn parse_args<'a>(words: &[&'a str], pipe: &mut Compact) -> Args<'a> {
         }
     }
     if positional < 2 {
-        fail("usage: CLIP.y4m OUT_DIR [bg=BG.y4m] [seed=N] [frames=N] [set=s.f=v]...");
+        fail("usage: CLIP.y4m OUT_DIR [bg=BG.y4m] [seed=N] [frames=N] [profile=N] [set=s.f=v]...");
     }
     args
 }

@@ -8,7 +8,7 @@ use semihosting::io::Write as _;
 
 /// A host path, NUL-terminated as semihosting wants it.
 pub struct Path {
-    buf: [u8; 512],
+    buf: [u8; 256],
 }
 
 impl Path {
@@ -19,13 +19,13 @@ impl Path {
 
     /// `dir/name`, or `dir` alone when `name` is empty.
     pub fn join(dir: &str, name: &str) -> Self {
-        let mut buf = [0u8; 512];
+        let mut buf = [0u8; 256];
         let sep: &[u8] = if name.is_empty() { b"" } else { b"/" };
         let parts = [dir.as_bytes(), sep, name.as_bytes()];
         for (n, b) in parts.iter().flat_map(|p| p.iter()).enumerate() {
             // keep the last byte for the NUL
             match buf.get_mut(n) {
-                Some(slot) if n + 1 < 512 => *slot = *b,
+                Some(slot) if n + 1 < 256 => *slot = *b,
                 _ => crate::fail("path too long"),
             }
         }
@@ -38,10 +38,10 @@ impl Path {
     }
 }
 
-/// A host file written through a 1 KiB buffer (one semihosting call per flush).
+/// A host file written through a 512-byte buffer (one semihosting call per flush).
 pub struct FileOut {
     file: File,
-    buf: [u8; 1024],
+    buf: [u8; 512],
     len: usize,
 }
 
@@ -53,7 +53,7 @@ impl FileOut {
         };
         Self {
             file,
-            buf: [0; 1024],
+            buf: [0; 512],
             len: 0,
         }
     }

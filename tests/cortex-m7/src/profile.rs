@@ -1,0 +1,62 @@
+//! A closer look at the detector, the stage that dominates a frame: its three steps
+//! (Canny edges, Hough segments, Gabor strength of each segment) timed one by one.
+//!
+//! On a profiled frame, after `step`, the firmware runs the detector's public steps
+//! again, in the order `snowline_core::detect::detect` calls them, on the frame the
+//! pipeline just preprocessed, with scratch of its own in external RAM (so the
+//! pipeline's state is untouched and the outputs stay those of `step`). What
+//! `detect` adds around the steps (threshold, capacity, sorting) is small; the test
+//! checks that the three steps add up to the measured detect stage within a few
+//! per cent, which is how a drift between this copy of the sequence and `detect`
+//! would show.
+
+use snowline_core::detect::DetectParams;
+use snowline_core::image::ImageView;
+use snowline_core::{canny, gabor, hough};
+
+use crate::clock::Clock;
+
+/// Instructions of the detector's steps on one frame.
+#[derive(Default, Clone, Copy)]
+pub struct DetectSplit {
+    /// Smoothing, gradient, non-maximum suppression, hysteresis.
+    pub canny: u64,
+    /// Hough voting, peaks, segment extraction and merging.
+    pub hough: u64,
+    /// Gabor strength of every segment.
+    pub gabor: u64,
+    /// Segments scored.
+    pub segments: u64,
+}
+
+/// Times the detector's steps on `img`.
+#[inline(never)]
+pub fn detect_split(
+    img: ImageView<'_, u8>,
+    p: &DetectParams,
+    words: &mut [u32],
+    bytes: &mut [u8],
+    clock: &Clock,
+) -> DetectSplit {
+    let (w, h) = (img.width(), img.height());
+    let t0 = clock.now();
+    let edges_ok = canny::canny(img.data(), w, h, &p.canny, words, bytes).is_ok();
+    let t1 = clock.now();
+    let mut segs = hough::Segments::new();
+    if edges_ok {
+        let _ = hough::segments(bytes, w, h, &p.hough, words, &mut segs);
+    }
+    let t2 = clock.now();
+    let mut sum = 0.0f32;
+    for s in segs.iter() {
+        sum += gabor::strength(img, s, &p.gabor);
+    }
+    core::hint::black_box(sum);
+    let t3 = clock.now();
+    DetectSplit {
+        canny: clock.instructions(t0, t1),
+        hough: clock.instructions(t1, t2),
+        gabor: clock.instructions(t2, t3),
+        segments: segs.len() as u64,
+    }
+}
