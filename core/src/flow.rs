@@ -1,23 +1,164 @@
-//! Global affine motion between consecutive working frames (SPEC §3.4, thesis
-//! Algorithm 1, eqs. 2.1–2.4).
+//! Global affine motion between consecutive working frames (SPEC §3.4, thesis §2.2 and
+//! §3.2.2, Algorithm 1, eqs. 2.1–2.4), refined beyond the thesis for fast camera motion.
 //!
-//! STUB: the foundation only fixes the interface; the estimator lands with the motion
-//! issue. Until then every frame reports "no estimate".
+//! # The thesis's one-step estimate
+//!
+//! Both frames are smoothed with a Gaussian (σ = `sigma`); with I1 the previous and I2
+//! the current frame, Gx = (I1 + I2) ∗ [0.25, 0, −0.25] along x (a true convolution, so
+//! Gx = +∂/∂x of the mean image), Gy likewise along y, Gt = I1 − I2. Every interior pixel
+//! gives one row of A f = −Gt,
+//!
+//! ```text
+//! [Gx, Gy, xGx + yGy, xGy − yGx, xGx − yGy, yGx + xGy] · [vx0, vy0, d, r, s1, s2] = −Gt
+//! ```
+//!
+//! with (x, y) relative to the image centre ((w−1)/2, (h−1)/2); the 6×6 normal equations
+//! are solved by Gaussian elimination with partial pivoting. The flow at (x, y) is
+//! vx = vx0 + (d + s1)x + (s2 − r)y, vy = vy0 + (s2 + r)x + (d − s1)y ([`ThesisParams`]).
+//!
+//! **Sign.** Linearising I2(p + u) = I1(p) gives ∇I·u = I1 − I2 = Gt for the
+//! displacement u from the previous to the current frame; the thesis solves
+//! A f = −Gt, so f is −u: the displacement that takes a *current*-frame point back to
+//! the previous frame. [`ThesisParams::cur_to_prev`] is the map x ↦ x + v(x);
+//! [`Motion::map`] is its exact inverse, the previous → current map that particles and
+//! `motion.csv` need. `one_step_sign_matches_known_translation` pins this down.
+//!
+//! # Refinement (beyond the thesis)
+//!
+//! One linearisation only holds for motions well under the smoothing scale; the thesis
+//! failed most under fast camera motion. [`Flow::estimate`]:
+//!
+//! 1. builds a Gaussian pyramid of both frames (`levels`, level k at 1/2^k size; see
+//!    `pyramid`), two 16-bit pixels per scratch word;
+//! 2. from the coarsest level down to `finest_level`, up to `iterations` times per
+//!    level: resamples the previous frame through the current estimate W (current →
+//!    previous) with bilinear interpolation, solves the thesis's system between the
+//!    resampled previous frame and the current one for an increment B (same
+//!    derivatives, same six columns), and composes W ← W ∘ B. A level stops early once
+//!    the increment moves no frame corner by more than `tolerance`·2^k pixels;
+//! 3. reports the inverse of W as the previous → current map.
+//!
+//! With `levels` = 1 and `iterations` = 1, no robust weight and no saturation mask this
+//! is exactly the thesis's estimate ([`one_step`]).
+//!
+//! **Warm start.** When the previous frame had a valid estimate, it is also tried as the
+//! starting point: at the coarsest level the mean squared residual after resampling with
+//! it is compared with that of the identity, and the better one is used (the camera's
+//! motion is smooth from frame to frame, and a wrong guess costs nothing).
+//!
+//! **Robust weights.** Each pixel's equations are multiplied by a weight w:
+//!
+//! * w = 0 for *saturated* pixels: a raw pixel ≥ `saturation` in either frame taints
+//!   every pixel within the smoothing radius + 1 (its smoothed value and derivatives are
+//!   clipped); the taint follows the pyramid and the resampling;
+//! * w = 0 outside the previous frame after resampling;
+//! * w = 1 / (1 + Gt²/c²)² on the residual Gt (Geman–McClure's IRLS weight, c =
+//!   `robust_scale` gray levels), from the second solve on (the first, at the coarsest
+//!   level, has no estimate yet to measure residuals against). Marine snow is bright,
+//!   small, and moves on its own, so after resampling it leaves large residuals where
+//!   the scene leaves small ones: a flake 60 gray levels above the water gets w ≈ 0.01
+//!   at c = 12, scene pixels aligned to within a few gray levels keep w ≈ 1.
+//!
+//! Pixels the background stage has flattened (its subtraction leaves a constant there)
+//! have no gradient and add nothing; static artefacts that survive it are handled like
+//! snow by the residual weight when they disagree with the scene's motion.
+//!
+//! # No estimate
+//!
+//! The result is "no estimate" ([`Motion::valid`] false, a [`NoMotion`] reason, never a
+//! NaN) when, on the finest level's last system: the mean gradient energy of the used
+//! pixels is below `min_energy` or too few pixels are usable ([`NoMotion::Blank`]:
+//! blank, constant or saturated frames); the Jacobi-equilibrated normal matrix has a
+//! reciprocal condition number below `min_rcond` or a zero pivot
+//! ([`NoMotion::IllConditioned`]: e.g. one straight edge, where sliding along the edge
+//! changes nothing); the solution is not finite ([`NoMotion::NonFinite`]); or the map
+//! left the plausible range ([`NoMotion::Diverged`]).
+//!
+//! **What the pipeline carries then.** The last valid motion, for at most `hold_frames`
+//! frames in a row (default 2), then the identity. A camera's motion is smooth, so
+//! for a frame or two without texture (a flake swamping the view, a blank patch) the last
+//! motion is the best guess of where the scene went; after that, the longer it is
+//! extrapolated the more it drifts the trackers, and "not moving" is the safer guess.
+//! The state behind this is the small [`Flow`] struct; `pipeline.rs` only reports it.
+//!
+//! # Cost and memory
+//!
+//! Scratch: [`scratch_words`] = the pyramid planes (4/3·w·h words for five levels)
+//! plus six rows, 86 041 words at 340x185 (under the 3/2·w·h budget), and `2(w + h)`
+//! bytes. Work is bounded by `levels × iterations` passes whatever the pixels hold:
+//! each pass is one resampling and one accumulation over a level (the accumulation is
+//! 15 multiply-adds per pixel in 8 SIMD lanes, see `lk`), plus a 6×6 solve and a fixed
+//! number of Jacobi sweeps. Measured figures and accuracy are in `docs/motion.md`.
+
+mod lk;
+mod pyramid;
+mod solve;
 
 use crate::geometry::Affine;
 use crate::image::ImageView;
-use crate::param::{FieldInfo, Tunable};
+use crate::math;
+use crate::param::{field, FieldInfo, ParamError, Tunable};
 
-/// Motion-estimation configuration.
+pub use pyramid::LEVELS_MAX;
+
+/// Motion-estimation configuration (section `flow`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FlowParams {
-    /// Placeholder until the estimator lands.
+    /// Estimate motion at all (off: every frame carries the identity, reason
+    /// [`NoMotion::Unavailable`]).
     pub enabled: bool,
+    /// Pyramid levels, 1 (no pyramid) ..= [`LEVELS_MAX`]; levels smaller than 8 px
+    /// are skipped.
+    pub levels: u8,
+    /// The finest level solved (0 = full resolution).
+    pub finest_level: u8,
+    /// Most solves per level.
+    pub iterations: u8,
+    /// Gaussian smoothing σ in pixels (thesis Algorithm 1 step 1).
+    pub sigma: f32,
+    /// Robust weight scale c in gray levels (0 = plain least squares).
+    pub robust_scale: f32,
+    /// Raw gray level at or above which a pixel counts as saturated (256 = none).
+    pub saturation: u16,
+    /// Smallest reciprocal condition number of the equilibrated normal matrix.
+    pub min_rcond: f32,
+    /// Smallest mean gradient energy (gray levels/px)² of the used pixels.
+    pub min_energy: f32,
+    /// A level stops when its increment moves no corner by more than this ·2^k px.
+    pub tolerance: f32,
+    /// Try the previous frame's motion as the starting point.
+    pub warm_start: bool,
+    /// Frames the last valid motion is carried through frames without an estimate.
+    pub hold_frames: u8,
 }
 
 impl FlowParams {
-    /// Defaults.
-    pub const DEFAULT: Self = Self { enabled: true };
+    /// Defaults (see the module docs and `docs/motion.md` for how they were chosen).
+    pub const DEFAULT: Self = Self {
+        enabled: true,
+        levels: 4,
+        finest_level: 1,
+        iterations: 4,
+        sigma: 1.0,
+        robust_scale: 12.0,
+        saturation: 250,
+        min_rcond: 1e-3,
+        min_energy: 0.05,
+        tolerance: 0.01,
+        warm_start: true,
+        hold_frames: 2,
+    };
+
+    /// The thesis's estimate: one level, one solve, plain least squares, no mask.
+    pub const THESIS: Self = Self {
+        levels: 1,
+        finest_level: 0,
+        iterations: 1,
+        robust_scale: 0.0,
+        saturation: 256,
+        warm_start: false,
+        ..Self::DEFAULT
+    };
 }
 
 impl Default for FlowParams {
@@ -28,11 +169,138 @@ impl Default for FlowParams {
 
 impl Tunable for FlowParams {
     const SECTION: &'static str = "flow";
-    const FIELDS: &'static [FieldInfo] = &[];
-    fn get(&self, _name: &str) -> Option<f64> {
-        None
+    const FIELDS: &'static [FieldInfo] = &[
+        field(
+            "enabled",
+            "estimate the camera motion at all (0/1)",
+            0.0,
+            1.0,
+            true,
+        ),
+        field(
+            "levels",
+            "pyramid levels (1 = thesis single scale); each halves the size",
+            1.0,
+            LEVELS_MAX as f64,
+            true,
+        ),
+        field(
+            "finest_level",
+            "finest pyramid level solved (0 = full resolution)",
+            0.0,
+            (LEVELS_MAX - 1) as f64,
+            true,
+        ),
+        field(
+            "iterations",
+            "most warp-and-solve steps per level",
+            1.0,
+            20.0,
+            true,
+        ),
+        field(
+            "sigma",
+            "Gaussian smoothing sigma before derivatives (px)",
+            0.5,
+            2.0,
+            false,
+        ),
+        field(
+            "robust_scale",
+            "residual scale of the robust weight, gray levels (0 = least squares)",
+            0.0,
+            255.0,
+            false,
+        ),
+        field(
+            "saturation",
+            "raw gray level counted as saturated, excluded with its neighbours (256 = none)",
+            1.0,
+            256.0,
+            true,
+        ),
+        field(
+            "min_rcond",
+            "smallest reciprocal condition number of the equilibrated system",
+            0.0,
+            1.0,
+            false,
+        ),
+        field(
+            "min_energy",
+            "smallest mean gradient energy of used pixels, (gray levels/px)^2",
+            0.0,
+            1e6,
+            false,
+        ),
+        field(
+            "tolerance",
+            "a level stops when an update moves no corner more than this (px, times 2^level)",
+            0.0,
+            10.0,
+            false,
+        ),
+        field(
+            "warm_start",
+            "try the previous frame's motion as the starting point (0/1)",
+            0.0,
+            1.0,
+            true,
+        ),
+        field(
+            "hold_frames",
+            "frames the last valid motion is carried without an estimate, then identity",
+            0.0,
+            255.0,
+            true,
+        ),
+    ];
+
+    fn get(&self, name: &str) -> Option<f64> {
+        Some(match name {
+            "enabled" => self.enabled as u8 as f64,
+            "levels" => self.levels as f64,
+            "finest_level" => self.finest_level as f64,
+            "iterations" => self.iterations as f64,
+            "sigma" => self.sigma as f64,
+            "robust_scale" => self.robust_scale as f64,
+            "saturation" => self.saturation as f64,
+            "min_rcond" => self.min_rcond as f64,
+            "min_energy" => self.min_energy as f64,
+            "tolerance" => self.tolerance as f64,
+            "warm_start" => self.warm_start as u8 as f64,
+            "hold_frames" => self.hold_frames as f64,
+            _ => return None,
+        })
     }
-    fn set_unchecked(&mut self, _name: &str, _value: f64) {}
+
+    fn set_unchecked(&mut self, name: &str, value: f64) {
+        match name {
+            "enabled" => self.enabled = value != 0.0,
+            "levels" => self.levels = value as u8,
+            "finest_level" => self.finest_level = value as u8,
+            "iterations" => self.iterations = value as u8,
+            "sigma" => self.sigma = value as f32,
+            "robust_scale" => self.robust_scale = value as f32,
+            "saturation" => self.saturation = value as u16,
+            "min_rcond" => self.min_rcond = value as f32,
+            "min_energy" => self.min_energy = value as f32,
+            "tolerance" => self.tolerance = value as f32,
+            "warm_start" => self.warm_start = value != 0.0,
+            "hold_frames" => self.hold_frames = value as u8,
+            _ => {}
+        }
+    }
+
+    fn validate_rules(&self) -> Result<(), ParamError> {
+        if self.finest_level >= self.levels {
+            return Err(ParamError::Inconsistent {
+                field: "finest_level",
+                rule: "finest_level must be below levels",
+            });
+        }
+        Ok(())
+    }
 }
 
 /// Why a frame has no motion estimate.
@@ -43,21 +311,46 @@ pub enum NoMotion {
     None,
     /// There is no previous frame (first frame, or after a size change).
     NoPrevious,
-    /// Not enough texture: blank or constant frames.
+    /// Not enough texture: blank, constant or saturated frames.
     Blank,
     /// The normal equations are singular or ill-conditioned (e.g. a single straight edge).
     IllConditioned,
     /// The solution was not finite.
     NonFinite,
-    /// The estimator is not built in.
+    /// The estimator is switched off (`flow.enabled = 0`).
     Unavailable,
+    /// The iterations left the plausible range (scale change beyond 2×, or a shift
+    /// larger than the frame).
+    Diverged,
+    /// The frames differ in size, are smaller than 8x8, or the scratch is too small.
+    BadInput,
 }
+
+impl core::fmt::Display for NoMotion {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            NoMotion::None => "motion estimated",
+            NoMotion::NoPrevious => "no previous frame",
+            NoMotion::Blank => "not enough texture (blank, constant or saturated frame)",
+            NoMotion::IllConditioned => {
+                "ill-conditioned motion equations (e.g. a single straight edge)"
+            }
+            NoMotion::NonFinite => "motion estimate not finite",
+            NoMotion::Unavailable => "motion estimation switched off",
+            NoMotion::Diverged => "motion estimate left the plausible range",
+            NoMotion::BadInput => "frame sizes differ, frames below 8x8, or scratch too small",
+        })
+    }
+}
+
+impl core::error::Error for NoMotion {}
 
 /// One frame's motion estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Motion {
     /// Map from the previous frame's working coordinates to the current frame's. When
-    /// `valid` is false this is the motion the pipeline carries instead.
+    /// `valid` is false this is the motion the pipeline carries instead (the last valid
+    /// one for up to `hold_frames` frames, then the identity).
     pub map: Affine,
     /// Whether `map` was estimated on this frame.
     pub valid: bool,
@@ -74,15 +367,145 @@ impl Motion {
     };
 }
 
-/// `u32` scratch words the estimator needs for a `w`×`h` frame.
+/// The thesis's six flow parameters (eq. 2.1), in pixels of the working frame with
+/// coordinates relative to its centre: the displacement v(x, y) that takes a point of
+/// the *current* frame back to the previous one.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ThesisParams {
+    /// x translation vx0 (px).
+    pub vx0: f32,
+    /// y translation vy0 (px).
+    pub vy0: f32,
+    /// Dilation d.
+    pub d: f32,
+    /// Rotation r.
+    pub r: f32,
+    /// Skew along the primary axis s1.
+    pub s1: f32,
+    /// Skew along the secondary axis s2.
+    pub s2: f32,
+}
+
+impl ThesisParams {
+    /// The flow (vx, vy) at centred coordinates (x, y), eq. 2.1.
+    pub fn flow_at(&self, x: f32, y: f32) -> (f32, f32) {
+        (
+            self.vx0 + (self.d + self.s1) * x + (self.s2 - self.r) * y,
+            self.vy0 + (self.s2 + self.r) * x + (self.d - self.s1) * y,
+        )
+    }
+
+    /// The current → previous map X ↦ X + v(X − c) in absolute pixel coordinates, for
+    /// the centre c = (`cx`, `cy`).
+    pub fn cur_to_prev(&self, cx: f32, cy: f32) -> Affine {
+        let a11 = 1.0 + self.d + self.s1;
+        let a12 = self.s2 - self.r;
+        let a21 = self.s2 + self.r;
+        let a22 = 1.0 + self.d - self.s1;
+        Affine {
+            a11,
+            a12,
+            a21,
+            a22,
+            tx: self.vx0 + cx - (a11 * cx + a12 * cy),
+            ty: self.vy0 + cy - (a21 * cx + a22 * cy),
+        }
+    }
+
+    /// The previous → current map: the inverse of [`cur_to_prev`](Self::cur_to_prev)
+    /// (`None` if singular).
+    ///
+    /// ```
+    /// use snowline_core::flow::ThesisParams;
+    /// // the current frame's content sits 2 px right of the previous frame's: v = −2
+    /// let f = ThesisParams { vx0: -2.0, ..Default::default() };
+    /// let m = f.prev_to_cur(169.5, 92.0).unwrap();
+    /// assert_eq!(m.apply(10.0, 20.0), (12.0, 20.0));
+    /// ```
+    pub fn prev_to_cur(&self, cx: f32, cy: f32) -> Option<Affine> {
+        self.cur_to_prev(cx, cy).inverse()
+    }
+
+    /// The parameters of a current → previous map, centre c = (`cx`, `cy`).
+    pub fn from_cur_to_prev(m: &Affine, cx: f32, cy: f32) -> Self {
+        let (l11, l12, l21, l22) = (m.a11 - 1.0, m.a12, m.a21, m.a22 - 1.0);
+        let (px, py) = m.apply(cx, cy);
+        Self {
+            vx0: px - cx,
+            vy0: py - cy,
+            d: 0.5 * (l11 + l22),
+            r: 0.5 * (l21 - l12),
+            s1: 0.5 * (l11 - l22),
+            s2: 0.5 * (l12 + l21),
+        }
+    }
+}
+
+/// Details of the last estimate, for diagnostics and reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlowReport {
+    /// The estimate in the thesis's parameters (current → previous, centred).
+    pub thesis: ThesisParams,
+    /// Reciprocal condition number of the finest level's last system.
+    pub rcond: f32,
+    /// Mean gradient energy of its used pixels, (gray levels/px)².
+    pub energy: f32,
+    /// Fraction of its interior pixels used, weighted by the robust weight.
+    pub used: f32,
+    /// Root-mean-square weighted residual Gt of its pixels (gray levels).
+    pub residual: f32,
+    /// Systems solved in all.
+    pub solves: u32,
+    /// Whether the previous motion was used as the starting point.
+    pub warm_started: bool,
+    /// Outcome.
+    pub reason: NoMotion,
+}
+
+impl FlowReport {
+    /// Nothing estimated yet.
+    pub const EMPTY: Self = Self {
+        thesis: ThesisParams {
+            vx0: 0.0,
+            vy0: 0.0,
+            d: 0.0,
+            r: 0.0,
+            s1: 0.0,
+            s2: 0.0,
+        },
+        rcond: 0.0,
+        energy: 0.0,
+        used: 0.0,
+        residual: 0.0,
+        solves: 0,
+        warm_started: false,
+        reason: NoMotion::NoPrevious,
+    };
+}
+
+/// `u32` scratch words the estimator needs for a `w`×`h` frame: the five pyramid
+/// planes (two pixels per word) and six rows of row buffers.
 pub const fn scratch_words(w: usize, h: usize) -> usize {
-    w * h
+    pyramid::Layout::new(w, h).total
+}
+
+/// `u8` scratch bytes the estimator needs for a `w`×`h` frame.
+pub const fn scratch_bytes(w: usize, h: usize) -> usize {
+    2 * (w + h)
 }
 
 /// The estimator's persistent state (small; frames live in the pipeline).
 #[derive(Debug, Clone)]
 pub struct Flow {
-    last: Affine,
+    /// The last valid previous → current motion.
+    last_good: Affine,
+    /// Frames since it was estimated (0: on the previous frame; `u32::MAX`: never).
+    since_good: u32,
+    /// Frame size of the last call.
+    size: (usize, usize),
+    /// A caller's guess for the next frame's motion (previous → current).
+    prior: Option<Affine>,
+    report: FlowReport,
 }
 
 impl Default for Flow {
@@ -91,27 +514,760 @@ impl Default for Flow {
     }
 }
 
+/// The clamped, derived configuration of one call.
+#[derive(Debug, Clone, Copy)]
+struct Config {
+    levels: usize,
+    finest: usize,
+    iterations: usize,
+    sigma: f32,
+    inv_c2: f32,
+    saturation: Option<u8>,
+    min_rcond: f32,
+    min_energy: f32,
+    tolerance: f32,
+}
+
+impl Config {
+    fn of(p: &FlowParams) -> Self {
+        let levels = (p.levels as usize).clamp(1, LEVELS_MAX);
+        let c = p.robust_scale;
+        Self {
+            levels,
+            finest: (p.finest_level as usize).min(levels - 1),
+            iterations: (p.iterations as usize).clamp(1, 20),
+            sigma: math::clamp(p.sigma, 0.5, 2.0),
+            inv_c2: if c > 0.0 && c.is_finite() {
+                1.0 / (c * c)
+            } else {
+                0.0
+            },
+            saturation: (p.saturation <= 255).then_some(p.saturation as u8),
+            min_rcond: math::clamp(p.min_rcond, 0.0, 1.0),
+            min_energy: math::clamp(p.min_energy, 0.0, 1e6),
+            tolerance: math::clamp(p.tolerance, 0.0, 10.0),
+        }
+    }
+}
+
+/// `a ≥ b`, false when either is NaN (so a NaN never passes a check).
+#[inline]
+fn ge(a: f32, b: f32) -> bool {
+    a >= b
+}
+
+/// Smallest usable pyramid level side.
+const MIN_SIDE: usize = 8;
+
 impl Flow {
     /// Fresh state.
     pub const fn new() -> Self {
         Self {
-            last: Affine::IDENTITY,
+            last_good: Affine::IDENTITY,
+            since_good: u32::MAX,
+            size: (0, 0),
+            prior: None,
+            report: FlowReport::EMPTY,
         }
     }
 
-    /// Estimates the motion from `prev` to `cur`.
+    /// Offers a guess of the next frame's previous → current motion (e.g. from the
+    /// vehicle's odometry or thruster commands, the thesis's future work). The next
+    /// [`estimate`](Self::estimate) starts from it instead of the last motion when it
+    /// fits the coarsest level better than the identity; it is used once.
+    pub fn set_prior(&mut self, map: Affine) {
+        self.prior = map.is_finite().then_some(map);
+    }
+
+    /// Details of the last call's estimate.
+    pub fn report(&self) -> &FlowReport {
+        &self.report
+    }
+
+    /// Estimates the motion from `prev` to `cur` (same size), using `words` (at least
+    /// [`scratch_words`]) and `bytes` (at least [`scratch_bytes`]) as scratch.
+    ///
+    /// Bounded work: at most `levels × iterations` passes over pyramid levels.
+    ///
+    /// ```
+    /// use snowline_core::flow::{scratch_words, Flow, FlowParams};
+    /// use snowline_core::image::ImageView;
+    /// let (w, h) = (64, 48);
+    /// // a smooth pattern, and the same pattern 1.5 px further right
+    /// let pat = |x: f32, y: f32| 128.0 + 60.0 * (0.3 * x).sin() * (0.25 * y + 1.0).cos();
+    /// let a: Vec<u8> = (0..w * h).map(|i| pat((i % w) as f32, (i / w) as f32) as u8).collect();
+    /// let b: Vec<u8> = (0..w * h).map(|i| pat((i % w) as f32 - 1.5, (i / w) as f32) as u8).collect();
+    /// let mut words = vec![0u32; scratch_words(w, h)];
+    /// let mut bytes = vec![0u8; w * h];
+    /// let mut flow = Flow::new();
+    /// let m = flow.estimate(
+    ///     ImageView::new(&a, w, h).unwrap(),
+    ///     ImageView::new(&b, w, h).unwrap(),
+    ///     &FlowParams::DEFAULT,
+    ///     &mut words,
+    ///     &mut bytes,
+    /// );
+    /// assert!(m.valid);
+    /// assert!((m.map.tx - 1.5).abs() < 0.1 && m.map.ty.abs() < 0.1);
+    /// ```
     pub fn estimate(
         &mut self,
-        _prev: ImageView<'_, u8>,
-        _cur: ImageView<'_, u8>,
-        _params: &FlowParams,
-        _words: &mut [u32],
-        _bytes: &mut [u8],
+        prev: ImageView<'_, u8>,
+        cur: ImageView<'_, u8>,
+        params: &FlowParams,
+        words: &mut [u32],
+        bytes: &mut [u8],
     ) -> Motion {
-        Motion {
-            map: self.last,
-            valid: false,
-            reason: NoMotion::Unavailable,
+        let size = (cur.width(), cur.height());
+        if size != self.size {
+            self.since_good = u32::MAX;
+            self.size = size;
+        }
+        let warm = match self.prior.take() {
+            Some(p) => p.inverse(),
+            None => (params.warm_start && self.since_good == 0)
+                .then(|| self.last_good.inverse())
+                .flatten(),
+        };
+        let result = if params.enabled {
+            estimate_with(prev, cur, &Config::of(params), warm, words, bytes)
+        } else {
+            Err((NoMotion::Unavailable, FlowReport::EMPTY))
+        };
+        match result {
+            Ok((map, report)) => {
+                self.report = report;
+                self.last_good = map;
+                self.since_good = 0;
+                Motion {
+                    map,
+                    valid: true,
+                    reason: NoMotion::None,
+                }
+            }
+            Err((reason, report)) => {
+                self.report = FlowReport { reason, ..report };
+                self.since_good = self.since_good.saturating_add(1);
+                let map = if self.since_good <= params.hold_frames as u32 {
+                    self.last_good
+                } else {
+                    Affine::IDENTITY
+                };
+                Motion {
+                    map,
+                    valid: false,
+                    reason,
+                }
+            }
+        }
+    }
+}
+
+/// The thesis's one-step estimate (Algorithm 1) between `prev` and `cur`: one solve at
+/// full resolution, plain least squares, no saturation mask; σ, `min_rcond` and
+/// `min_energy` from `params`. Returns the six parameters, the previous → current map
+/// and the diagnostics.
+pub fn one_step(
+    prev: ImageView<'_, u8>,
+    cur: ImageView<'_, u8>,
+    params: &FlowParams,
+    words: &mut [u32],
+    bytes: &mut [u8],
+) -> Result<(ThesisParams, Affine, FlowReport), NoMotion> {
+    let cfg = Config::of(&FlowParams {
+        sigma: params.sigma,
+        min_rcond: params.min_rcond,
+        min_energy: params.min_energy,
+        ..FlowParams::THESIS
+    });
+    match estimate_with(prev, cur, &cfg, None, words, bytes) {
+        Ok((map, report)) => Ok((report.thesis, map, report)),
+        Err((reason, _)) => Err(reason),
+    }
+}
+
+type Outcome = Result<(Affine, FlowReport), (NoMotion, FlowReport)>;
+
+/// What one solve did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Step {
+    /// Updated the estimate; keep iterating this level.
+    Continue,
+    /// Updated it by less than the tolerance: go to the next level.
+    Converged,
+    /// No usable system: keep the estimate, go to the next level (final if finest).
+    Fail(NoMotion),
+}
+
+/// W restricted to level k: same linear part, translation / 2^k.
+fn at_level(w: &Affine, k: usize) -> Affine {
+    let s = 1.0 / (1u32 << k) as f32;
+    Affine {
+        tx: w.tx * s,
+        ty: w.ty * s,
+        ..*w
+    }
+}
+
+/// The increment B (current → resampled previous) of a level-k solution, as a map of
+/// level-0 pixel coordinates.
+fn increment(f: &[f32; 6], k: usize, fr: &lk::Frame) -> Affine {
+    let n = fr.norm;
+    let t = ThesisParams {
+        vx0: f[0],
+        vy0: f[1],
+        d: f[2] / n,
+        r: f[3] / n,
+        s1: f[4] / n,
+        s2: f[5] / n,
+    };
+    let b = t.cur_to_prev(fr.cx, fr.cy);
+    let s = (1u32 << k) as f32;
+    Affine {
+        tx: b.tx * s,
+        ty: b.ty * s,
+        ..b
+    }
+}
+
+/// Largest corner displacement of `b` on a w×h frame.
+fn corner_motion(b: &Affine, w: f32, h: f32) -> f32 {
+    let mut m = 0f32;
+    for (x, y) in [
+        (0.0, 0.0),
+        (w - 1.0, 0.0),
+        (0.0, h - 1.0),
+        (w - 1.0, h - 1.0),
+    ] {
+        let (u, v) = b.apply(x, y);
+        m = m.max(math::hypot(u - x, v - y));
+    }
+    if m.is_finite() {
+        m
+    } else {
+        f32::INFINITY
+    }
+}
+
+/// Checks a final current → previous map and inverts it.
+fn finish(w_map: &Affine, width: usize, height: usize) -> Result<Affine, NoMotion> {
+    if !w_map.is_finite() {
+        return Err(NoMotion::NonFinite);
+    }
+    let det = w_map.det();
+    let (cx, cy) = (0.5 * (width as f32 - 1.0), 0.5 * (height as f32 - 1.0));
+    let (px, py) = w_map.apply(cx, cy);
+    let shift = math::hypot(px - cx, py - cy);
+    if !(0.5..=2.0).contains(&det) || !ge(width.max(height) as f32, shift) {
+        return Err(NoMotion::Diverged);
+    }
+    w_map.inverse().ok_or(NoMotion::NonFinite)
+}
+
+fn estimate_with(
+    prev: ImageView<'_, u8>,
+    cur: ImageView<'_, u8>,
+    cfg: &Config,
+    warm: Option<Affine>,
+    words: &mut [u32],
+    bytes: &mut [u8],
+) -> Outcome {
+    let mut report = FlowReport::EMPTY;
+    let (w, h) = (cur.width(), cur.height());
+    let layout = pyramid::Layout::new(w, h);
+    if prev.width() != w
+        || prev.height() != h
+        || w < MIN_SIDE
+        || h < MIN_SIDE
+        || words.len() < layout.total
+        || bytes.len() < scratch_bytes(w, h)
+    {
+        return Err((NoMotion::BadInput, report));
+    }
+    let (planes, ring) = words[..layout.total].split_at_mut(layout.ring);
+    // 1. pyramid
+    let kernel = pyramid::Kernel::gaussian(cfg.sigma);
+    pyramid::smooth_level0(
+        prev.data(),
+        cur.data(),
+        w,
+        h,
+        &kernel,
+        cfg.saturation,
+        &mut planes[..w * h],
+        ring,
+        bytes,
+    );
+    let mut levels = 1;
+    while levels < cfg.levels {
+        let (lw, lh) = layout.dims[levels];
+        if lw < MIN_SIDE || lh < MIN_SIDE {
+            break;
+        }
+        let (sw, sh) = layout.dims[levels - 1];
+        let (lo, hi) = planes.split_at_mut(layout.offset[levels]);
+        let src = &lo[layout.offset[levels - 1]..layout.offset[levels - 1] + sw * sh];
+        pyramid::reduce(src, sw, sh, &mut hi[..lw * lh], ring);
+        levels += 1;
+    }
+    let finest = cfg.finest.min(levels - 1);
+    let plane = |k: usize| {
+        let (lw, lh) = layout.dims[k];
+        (
+            &planes[layout.offset[k]..layout.offset[k] + lw * lh],
+            lw,
+            lh,
+        )
+    };
+    // 2. starting point: the identity, or the previous motion if it fits better
+    let mut wmap = Affine::IDENTITY;
+    if let Some(guess) = warm {
+        let top = levels - 1;
+        let (pl, lw, lh) = plane(top);
+        let fr = lk::Frame::of(lw, lh);
+        let a = lk::pass(pl, lw, lh, None, &fr, 0.0, ring);
+        let b = lk::pass(pl, lw, lh, Some(&at_level(&guess, top)), &fr, 0.0, ring);
+        let mean = |m: &lk::Moments| {
+            if m.weight > 0.0 {
+                m.residual / m.weight
+            } else {
+                f32::INFINITY
+            }
+        };
+        if mean(&b) < mean(&a) {
+            wmap = guess;
+            report.warm_started = true;
+        }
+    }
+    // 3. coarse to fine
+    let mut robust = report.warm_started;
+    let mut last = Step::Fail(NoMotion::Blank);
+    for k in (finest..levels).rev() {
+        let (pl, lw, lh) = plane(k);
+        let fr = lk::Frame::of(lw, lh);
+        let interior = ((lw - 2) * (lh - 2)) as f32;
+        // too few usable pixels to fit six parameters reliably
+        let min_used = 64.0f32.min(0.05 * interior);
+        for _ in 0..cfg.iterations {
+            let wk = at_level(&wmap, k);
+            let warp = (wk != Affine::IDENTITY).then_some(&wk);
+            let inv_c2 = if robust { cfg.inv_c2 } else { 0.0 };
+            let m = lk::pass(pl, lw, lh, warp, &fr, inv_c2, ring);
+            let (n, rhs) = m.normal_equations();
+            let rc = solve::rcond(&n);
+            report.rcond = rc;
+            report.energy = m.energy();
+            report.used = m.weight / interior;
+            report.residual = if m.weight > 0.0 {
+                math::sqrt(m.residual / m.weight)
+            } else {
+                0.0
+            };
+            last = if !ge(m.weight, min_used) || !ge(report.energy, cfg.min_energy) {
+                Step::Fail(NoMotion::Blank)
+            } else if !ge(rc, cfg.min_rcond) {
+                Step::Fail(NoMotion::IllConditioned)
+            } else {
+                match solve::solve6(n, rhs).map(|f| increment(&f, k, &fr)) {
+                    None => Step::Fail(NoMotion::IllConditioned),
+                    Some(b) if !b.is_finite() => Step::Fail(NoMotion::NonFinite),
+                    Some(b) => {
+                        report.solves += 1;
+                        wmap = wmap.compose(&b);
+                        robust = true;
+                        if corner_motion(&b, w as f32, h as f32)
+                            <= cfg.tolerance * (1u32 << k) as f32
+                        {
+                            Step::Converged
+                        } else {
+                            Step::Continue
+                        }
+                    }
+                }
+            };
+            if last != Step::Continue {
+                break;
+            }
+        }
+    }
+    let last = match last {
+        Step::Continue | Step::Converged => Ok(()),
+        Step::Fail(e) => Err(e),
+    };
+    report.thesis =
+        ThesisParams::from_cur_to_prev(&wmap, 0.5 * (w as f32 - 1.0), 0.5 * (h as f32 - 1.0));
+    match last.and_then(|()| finish(&wmap, w, h)) {
+        Ok(map) => {
+            report.reason = NoMotion::None;
+            Ok((map, report))
+        }
+        Err(e) => Err((e, report)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::vec;
+    use std::vec::Vec;
+
+    const W: usize = 96;
+    const H: usize = 72;
+
+    /// A smooth random-looking texture: a sum of sinusoids and Gaussian blobs.
+    fn texture(x: f32, y: f32) -> f32 {
+        let mut v = 110.0
+            + 35.0 * math::sin(0.23 * x + 0.11 * y)
+            + 25.0 * math::cos(0.07 * x - 0.19 * y + 1.0)
+            + 15.0 * math::sin(0.41 * x + 0.37 * y + 2.0);
+        for k in 0..12 {
+            let (bx, by) = ((k * 37 % 97) as f32, (k * 53 % 71) as f32);
+            let d2 = (x - bx) * (x - bx) + (y - by) * (y - by);
+            v += 40.0 * math::exp(-d2 / 30.0) * if k % 2 == 0 { 1.0 } else { -1.0 };
+        }
+        v
+    }
+
+    /// Renders `scene` in the previous frame and through `m` (previous → current) in
+    /// the current one.
+    fn pair(scene: impl Fn(f32, f32) -> f32, m: &Affine) -> (Vec<u8>, Vec<u8>) {
+        let inv = m.inverse().unwrap();
+        let mut a = vec![0u8; W * H];
+        let mut b = vec![0u8; W * H];
+        for y in 0..H {
+            for x in 0..W {
+                let (xf, yf) = (x as f32, y as f32);
+                a[y * W + x] = math::clamp(math::round(scene(xf, yf)), 0.0, 255.0) as u8;
+                let (sx, sy) = inv.apply(xf, yf);
+                b[y * W + x] = math::clamp(math::round(scene(sx, sy)), 0.0, 255.0) as u8;
+            }
+        }
+        (a, b)
+    }
+
+    fn v(p: &[u8]) -> ImageView<'_, u8> {
+        ImageView::new(p, W, H).unwrap()
+    }
+
+    fn scratch() -> (Vec<u32>, Vec<u8>) {
+        (vec![0; scratch_words(W, H)], vec![0; W * H])
+    }
+
+    fn estimate(a: &[u8], b: &[u8], p: &FlowParams) -> (Motion, FlowReport) {
+        let (mut words, mut bytes) = scratch();
+        let mut f = Flow::new();
+        let m = f.estimate(
+            ImageView::new(a, W, H).unwrap(),
+            ImageView::new(b, W, H).unwrap(),
+            p,
+            &mut words,
+            &mut bytes,
+        );
+        (m, *f.report())
+    }
+
+    fn rotation_zoom(deg: f32, zoom: f32, tx: f32, ty: f32) -> Affine {
+        let (s, c) = math::sin_cos(deg.to_radians());
+        let k = 1.0 + zoom;
+        let (cx, cy) = (0.5 * (W as f32 - 1.0), 0.5 * (H as f32 - 1.0));
+        let (a11, a12, a21, a22) = (k * c, -k * s, k * s, k * c);
+        Affine {
+            a11,
+            a12,
+            a21,
+            a22,
+            tx: cx - (a11 * cx + a12 * cy) + tx,
+            ty: cy - (a21 * cx + a22 * cy) + ty,
+        }
+    }
+
+    #[test]
+    fn one_step_sign_matches_known_translation() {
+        // the current frame shows the scene 0.6 px further right and 0.4 px higher
+        let truth = Affine::translation(0.6, -0.4);
+        let (a, b) = pair(texture, &truth);
+        let (mut words, mut bytes) = scratch();
+        let (f, map, _) = one_step(
+            ImageView::new(&a, W, H).unwrap(),
+            ImageView::new(&b, W, H).unwrap(),
+            &FlowParams::DEFAULT,
+            &mut words,
+            &mut bytes,
+        )
+        .unwrap();
+        // thesis parameters: current → previous, so the opposite sign
+        assert!(
+            math::abs(f.vx0 + 0.6) < 0.05 && math::abs(f.vy0 - 0.4) < 0.05,
+            "{f:?}"
+        );
+        // the reported map: previous → current
+        assert!(
+            math::abs(map.tx - 0.6) < 0.05 && math::abs(map.ty + 0.4) < 0.05,
+            "{map:?}"
+        );
+    }
+
+    #[test]
+    fn refined_estimate_recovers_fast_rotation_zoom_and_shift() {
+        let truth = rotation_zoom(4.0, 0.04, 6.0, -4.0);
+        let (a, b) = pair(texture, &truth);
+        let (m, r) = estimate(&a, &b, &FlowParams::DEFAULT);
+        assert!(m.valid, "{r:?}");
+        let err = m.map.mean_endpoint_error(&truth, W as f32, H as f32);
+        assert!(err < 0.1, "endpoint error {err}: {:?}", m.map);
+        // the thesis's single step cannot follow this
+        let (m1, _) = estimate(&a, &b, &FlowParams::THESIS);
+        assert!(m1.map.mean_endpoint_error(&truth, W as f32, H as f32) > 5.0 * err);
+    }
+
+    #[test]
+    fn thesis_configuration_equals_one_step() {
+        let truth = rotation_zoom(0.3, 0.005, 0.4, 0.2);
+        let (a, b) = pair(texture, &truth);
+        let (m, r) = estimate(&a, &b, &FlowParams::THESIS);
+        let (mut words, mut bytes) = scratch();
+        let (f, map, _) = one_step(
+            ImageView::new(&a, W, H).unwrap(),
+            ImageView::new(&b, W, H).unwrap(),
+            &FlowParams::DEFAULT,
+            &mut words,
+            &mut bytes,
+        )
+        .unwrap();
+        assert_eq!(m.map, map);
+        assert_eq!(r.thesis, f);
+        assert_eq!(r.solves, 1);
+    }
+
+    #[test]
+    fn thesis_params_convert_both_ways() {
+        let t = ThesisParams {
+            vx0: 1.5,
+            vy0: -2.0,
+            d: 0.01,
+            r: -0.02,
+            s1: 0.003,
+            s2: 0.004,
+        };
+        let (cx, cy) = (50.0, 30.0);
+        let m = t.cur_to_prev(cx, cy);
+        // the map moves each point by the flow of eq. 2.1
+        let (x, y) = (70.0, 10.0);
+        let (vx, vy) = t.flow_at(x - cx, y - cy);
+        let (px, py) = m.apply(x, y);
+        assert!(math::abs(px - (x + vx)) < 1e-4 && math::abs(py - (y + vy)) < 1e-4);
+        let back = ThesisParams::from_cur_to_prev(&m, cx, cy);
+        for (u, v) in [
+            (back.vx0, t.vx0),
+            (back.vy0, t.vy0),
+            (back.d, t.d),
+            (back.r, t.r),
+            (back.s1, t.s1),
+            (back.s2, t.s2),
+        ] {
+            assert!(math::abs(u - v) < 1e-5, "{back:?}");
+        }
+        let p2c = t.prev_to_cur(cx, cy).unwrap();
+        assert!(
+            p2c.compose(&m)
+                .mean_endpoint_error(&Affine::IDENTITY, 100.0, 60.0)
+                < 1e-4
+        );
+    }
+
+    #[test]
+    fn blank_and_constant_frames_give_no_estimate() {
+        for v in [0u8, 117, 255] {
+            let a = vec![v; W * H];
+            for p in [FlowParams::DEFAULT, FlowParams::THESIS] {
+                let (m, _) = estimate(&a, &a, &p);
+                assert!(!m.valid);
+                assert_eq!(m.reason, NoMotion::Blank, "value {v}");
+                assert!(m.map.is_finite());
+            }
+        }
+    }
+
+    #[test]
+    fn single_straight_edge_is_ill_conditioned() {
+        // a step edge at 30°, shifted along its normal: the aperture problem
+        let edge = |x: f32, y: f32| {
+            let d = (x - 48.0) * math::sin(0.52) - (y - 36.0) * math::cos(0.52);
+            if d > 0.0 {
+                160.0
+            } else {
+                40.0
+            }
+        };
+        let (a, b) = pair(edge, &Affine::translation(0.5, 0.3));
+        for p in [FlowParams::DEFAULT, FlowParams::THESIS] {
+            let (m, r) = estimate(&a, &b, &p);
+            assert!(!m.valid, "{r:?}");
+            assert_eq!(m.reason, NoMotion::IllConditioned, "{r:?}");
+            assert!(m.map.is_finite());
+        }
+    }
+
+    #[test]
+    fn non_finite_map_is_rejected() {
+        let mut bad = Affine::IDENTITY;
+        bad.tx = f32::NAN;
+        assert_eq!(finish(&bad, W, H), Err(NoMotion::NonFinite));
+        bad.tx = 0.0;
+        bad.a11 = 5.0;
+        assert_eq!(finish(&bad, W, H), Err(NoMotion::Diverged));
+        assert!(finish(&Affine::translation(3.0, 1.0), W, H).is_ok());
+    }
+
+    #[test]
+    fn fully_saturated_frames_have_no_usable_pixels() {
+        let truth = Affine::translation(1.0, 0.0);
+        let (mut a, mut b) = pair(texture, &truth);
+        for v in a.iter_mut().chain(b.iter_mut()) {
+            *v = (*v).max(250);
+        }
+        let (m, _) = estimate(&a, &b, &FlowParams::DEFAULT);
+        assert_eq!(m.reason, NoMotion::Blank);
+    }
+
+    #[test]
+    fn invalid_frame_carries_last_motion_then_identity() {
+        let truth = Affine::translation(1.2, -0.7);
+        let (a, b) = pair(texture, &truth);
+        let blank = vec![90u8; W * H];
+        let (mut words, mut bytes) = scratch();
+        let p = FlowParams {
+            hold_frames: 2,
+            ..FlowParams::DEFAULT
+        };
+        let mut f = Flow::new();
+        let good = f.estimate(v(&a), v(&b), &p, &mut words, &mut bytes);
+        assert!(good.valid);
+        for k in 0..4 {
+            let m = f.estimate(v(&blank), v(&blank), &p, &mut words, &mut bytes);
+            assert!(!m.valid);
+            if k < 2 {
+                assert_eq!(m.map, good.map, "frame {k} carries the last motion");
+            } else {
+                assert_eq!(m.map, Affine::IDENTITY, "frame {k} falls back to identity");
+            }
+        }
+    }
+
+    #[test]
+    fn warm_start_follows_steady_fast_motion() {
+        let truth = Affine::translation(11.0, 7.0);
+        let (a, b) = pair(texture, &truth);
+        let (mut words, mut bytes) = scratch();
+        let mut f = Flow::new();
+        let p = FlowParams::DEFAULT;
+        let m1 = f.estimate(v(&a), v(&b), &p, &mut words, &mut bytes);
+        let m2 = f.estimate(v(&a), v(&b), &p, &mut words, &mut bytes);
+        assert!(f.report().warm_started);
+        for m in [m1, m2] {
+            assert!(m.valid && m.map.mean_endpoint_error(&truth, W as f32, H as f32) < 0.1);
+        }
+    }
+
+    #[test]
+    fn mismatched_sizes_and_short_scratch_are_bad_input() {
+        let a = vec![0u8; W * H];
+        let mut words = vec![0u32; 10];
+        let mut bytes = vec![0u8; W * H];
+        let mut f = Flow::new();
+        let m = f.estimate(
+            ImageView::new(&a, W, H).unwrap(),
+            ImageView::new(&a, W, H).unwrap(),
+            &FlowParams::DEFAULT,
+            &mut words,
+            &mut bytes,
+        );
+        assert_eq!(m.reason, NoMotion::BadInput);
+        let mut words = vec![0u32; scratch_words(W, H)];
+        let m = f.estimate(
+            ImageView::new(&a, W, H).unwrap(),
+            ImageView::new(&a[..W * (H - 1)], W, H - 1).unwrap(),
+            &FlowParams::DEFAULT,
+            &mut words,
+            &mut bytes,
+        );
+        assert_eq!(m.reason, NoMotion::BadInput);
+    }
+
+    #[test]
+    fn disabled_estimator_reports_unavailable() {
+        let (a, b) = pair(texture, &Affine::translation(1.0, 0.0));
+        let p = FlowParams {
+            enabled: false,
+            ..FlowParams::DEFAULT
+        };
+        let (m, _) = estimate(&a, &b, &p);
+        assert_eq!((m.valid, m.reason), (false, NoMotion::Unavailable));
+    }
+
+    #[test]
+    fn scratch_fits_three_halves_words_per_pixel_for_presets() {
+        for (w, h) in [(340, 185), (384, 288), (64, 48)] {
+            assert!(scratch_words(w, h) <= 3 * w * h / 2, "{w}x{h}");
+            assert!(scratch_bytes(w, h) <= w * h);
+        }
+    }
+
+    #[test]
+    fn params_table_round_trips_and_checks_levels() {
+        let mut p = FlowParams::DEFAULT;
+        assert!(p.validate().is_ok());
+        for f in FlowParams::FIELDS {
+            let v = p.get(f.name).unwrap();
+            p.set(f.name, v).unwrap();
+        }
+        assert_eq!(p, FlowParams::DEFAULT);
+        p.set("levels", 2.0).unwrap();
+        p.set("finest_level", 2.0).unwrap();
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::Inconsistent {
+                field: "finest_level",
+                ..
+            })
+        ));
+        assert!(FlowParams::THESIS.validate().is_ok());
+    }
+
+    #[test]
+    fn pass_matches_naive_reference_with_and_without_warp() {
+        let truth = rotation_zoom(2.0, 0.02, 3.0, -2.0);
+        let (a, b) = pair(texture, &truth);
+        let layout = pyramid::Layout::new(W, H);
+        let (mut words, mut bytes) = scratch();
+        let (planes, ring) = words.split_at_mut(layout.ring);
+        pyramid::smooth_level0(
+            &a,
+            &b,
+            W,
+            H,
+            &pyramid::Kernel::gaussian(1.0),
+            Some(200),
+            &mut planes[..W * H],
+            ring,
+            &mut bytes,
+        );
+        let fr = lk::Frame::of(W, H);
+        let warp = truth.inverse().unwrap();
+        for (warp, inv_c2) in [(None, 0.0), (Some(&warp), 0.0), (Some(&warp), 1.0 / 144.0)] {
+            let m = lk::pass(&planes[..W * H], W, H, warp, &fr, inv_c2, ring);
+            let (n, rhs) = m.normal_equations();
+            let (n0, rhs0) = lk::naive_pass(&planes[..W * H], W, H, warp, &fr, inv_c2);
+            let scale = n0[0][0].max(n0[1][1]);
+            for i in 0..6 {
+                for j in 0..6 {
+                    let d = (n[i][j] as f64 - n0[i][j]).abs();
+                    assert!(d < 1e-4 * scale, "N[{i}][{j}] {} vs {}", n[i][j], n0[i][j]);
+                }
+                let bscale = rhs0.iter().map(|v| v.abs()).fold(1.0, f64::max);
+                assert!((rhs[i] as f64 - rhs0[i]).abs() < 1e-4 * bscale, "b[{i}]");
+            }
         }
     }
 }

@@ -1,0 +1,417 @@
+//! One Lucas–Kanade pass over a pyramid level: resample the previous frame, form the
+//! thesis's derivatives and accumulate the 6×6 normal equations (eqs. 2.2–2.4).
+//!
+//! Per pixel (x, y relative to the level's centre, divided by `norm` so that the six
+//! columns have comparable size; the solution is rescaled afterwards):
+//!
+//! ```text
+//! S = I1 + I2,  Gx = 0.25·(S(x+1) − S(x−1)),  Gy = 0.25·(S(y+1) − S(y−1)),  Gt = I1 − I2
+//! m = [Gx, Gy, xGx + yGy, xGy − yGx, xGx − yGy, yGx + xGy]
+//! N += w·m·mᵀ,   b −= w·m·Gt
+//! ```
+//!
+//! `[0.25, 0, −0.25]` applied as a true convolution is `+0.25·(S(x+1) − S(x−1))`, i.e.
+//! the derivative of the mean image (I1 + I2)/2. Rather than 27 multiply-adds per pixel
+//! for N and b, the pass accumulates the 24 moments the entries are made of: with
+//! m = Gx·a + Gy·b, where a = [1, 0, x, −y, x, y] and b = [0, 1, y, x, −y, x] are linear in
+//! (x, y), every entry of N is a sum of Gx², GxGy, Gy² times {1, x, y, x², xy, y²}, and
+//! every entry of b of GxGt, GyGt times {1, x, y}. Along a row y is fixed, so the inner
+//! loop keeps 13 running sums (9 for N, 4 for b) plus 2 for diagnostics, in 8 lanes that
+//! the compiler maps onto SIMD registers, and the row's sums are spread over the y
+//! monomials once per row. [`naive_pass`] is the deliberately direct reference.
+
+use super::pyramid::{TAINT, UNIT, VALUE_MASK};
+use crate::geometry::Affine;
+
+const LANES: usize = 8;
+/// Running sums per row: q·{1, x, x²} for q ∈ {xx, xy, yy}, r·{1, x} for r ∈ {xt, yt},
+/// Σw, Σw·Gt².
+const NACC: usize = 15;
+
+/// Moments of one pass (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Moments {
+    /// Σ w·q·p for q ∈ {Gx², GxGy, Gy²}, p ∈ {1, x, y, x², xy, y²}.
+    pub q: [[f32; 6]; 3],
+    /// Σ w·r·p for r ∈ {GxGt, GyGt}, p ∈ {1, x, y}.
+    pub r: [[f32; 3]; 2],
+    /// Σ w (robust weights of the pixels used).
+    pub weight: f32,
+    /// Σ w·Gt² (weighted squared residual).
+    pub residual: f32,
+}
+
+/// Where the level's pixel coordinates are measured from, and their scale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    /// Centre x (level pixels).
+    pub cx: f32,
+    /// Centre y (level pixels).
+    pub cy: f32,
+    /// Coordinates are divided by this.
+    pub norm: f32,
+}
+
+impl Frame {
+    /// Centre of a `w`×`h` grid, norm = half the larger side.
+    pub fn of(w: usize, h: usize) -> Self {
+        Self {
+            cx: 0.5 * (w as f32 - 1.0),
+            cy: 0.5 * (h as f32 - 1.0),
+            norm: 0.5 * w.max(h) as f32,
+        }
+    }
+}
+
+/// The robust weight of a residual: `1 / (1 + Gt²/c²)²` (Geman–McClure's IRLS weight),
+/// 1 when `inv_c2` (= 1/c²) is zero.
+#[inline(always)]
+pub fn robust_weight(gt: f32, inv_c2: f32) -> f32 {
+    let u = 1.0 / (1.0 + gt * gt * inv_c2);
+    u * u
+}
+
+/// Fills row `y` of S = P' + C and D = P' − C, P' the previous frame's plane resampled at
+/// `warp` (level coordinates, current → previous), or the plane itself for `None`.
+/// Tainted or out-of-frame pixels are NaN, which the accumulation treats as unusable.
+pub fn fill_row(
+    plane: &[u32],
+    w: usize,
+    h: usize,
+    y: usize,
+    warp: Option<&Affine>,
+    s: &mut [u32],
+    d: &mut [u32],
+) {
+    let row = &plane[y * w..(y + 1) * w];
+    match warp {
+        None => {
+            for ((sv, dv), &p) in s.iter_mut().zip(d.iter_mut()).zip(row) {
+                let a = (p & VALUE_MASK) as f32 * UNIT;
+                let b = ((p >> 16) & VALUE_MASK) as f32 * UNIT;
+                let bad = p & (TAINT | TAINT << 16) != 0;
+                *sv = if bad { f32::NAN } else { a + b }.to_bits();
+                *dv = if bad { f32::NAN } else { a - b }.to_bits();
+            }
+        }
+        Some(m) => {
+            let (xmax, ymax) = ((w - 1) as f32, (h - 1) as f32);
+            let yf = y as f32;
+            let (bx, by) = (m.a12 * yf + m.tx, m.a22 * yf + m.ty);
+            for (x, ((sv, dv), &p)) in s.iter_mut().zip(d.iter_mut()).zip(row).enumerate() {
+                let xf = x as f32;
+                let sx = m.a11 * xf + bx;
+                let sy = m.a21 * xf + by;
+                let b = ((p >> 16) & VALUE_MASK) as f32 * UNIT;
+                let mut val = f32::NAN;
+                // negated comparison: NaN coordinates fail it too
+                if p & (TAINT << 16) == 0 && sx >= 0.0 && sx <= xmax && sy >= 0.0 && sy <= ymax {
+                    // trunc = floor for non-negative; the last column/row interpolates from
+                    // the one before with fraction 1
+                    let ix = (sx as usize).min(w - 2);
+                    let iy = (sy as usize).min(h - 2);
+                    let fx = sx - ix as f32;
+                    let fy = sy - iy as f32;
+                    let i = iy * w + ix;
+                    if let (Some(r0), Some(r1)) = (plane.get(i..i + 2), plane.get(i + w..i + w + 2))
+                    {
+                        let t = (r0[0] | r0[1] | r1[0] | r1[1]) & TAINT;
+                        if t == 0 {
+                            let v = |q: u32| (q & VALUE_MASK) as f32;
+                            let top = v(r0[0]) + fx * (v(r0[1]) - v(r0[0]));
+                            let bot = v(r1[0]) + fx * (v(r1[1]) - v(r1[0]));
+                            val = (top + fy * (bot - top)) * UNIT;
+                        }
+                    }
+                }
+                *sv = (val + b).to_bits();
+                *dv = (val - b).to_bits();
+            }
+        }
+    }
+}
+
+/// Accumulates the interior of one row (x = 1..w−1) into `m`.
+///
+/// `up`, `mid`, `dn`: S on rows y−1, y, y+1; `d`: D on row y; `ys`: the row's scaled
+/// y coordinate; `f`: the level frame; `inv_c2`: robust weight parameter (0 = off).
+#[allow(clippy::too_many_arguments)]
+pub fn accumulate_row(
+    up: &[u32],
+    mid: &[u32],
+    dn: &[u32],
+    d: &[u32],
+    ys: f32,
+    f: &Frame,
+    inv_c2: f32,
+    m: &mut Moments,
+) {
+    let w = mid.len();
+    if w < 3 || up.len() < w || dn.len() < w || d.len() < w {
+        return;
+    }
+    let n = w - 2;
+    let right = &mid[2..];
+    let left = &mid[..n];
+    let up = &up[1..1 + n];
+    let dn = &dn[1..1 + n];
+    let d = &d[1..1 + n];
+    let dx = 1.0 / f.norm;
+    let x0 = (1.0 - f.cx) * dx;
+    let mut acc = [[0f32; LANES]; NACC];
+    let mut lane_x = [0f32; LANES];
+    for (l, v) in lane_x.iter_mut().enumerate() {
+        *v = x0 + l as f32 * dx;
+    }
+    let step = LANES as f32 * dx;
+    let chunks = n / LANES;
+    for c in 0..chunks {
+        let o = c * LANES;
+        let (r8, l8) = (&right[o..o + LANES], &left[o..o + LANES]);
+        let (u8, d8, t8) = (&up[o..o + LANES], &dn[o..o + LANES], &d[o..o + LANES]);
+        let base = c as f32 * step;
+        for l in 0..LANES {
+            let xs = lane_x[l] + base;
+            let gx = 0.25 * (f32::from_bits(r8[l]) - f32::from_bits(l8[l]));
+            let gy = 0.25 * (f32::from_bits(d8[l]) - f32::from_bits(u8[l]));
+            let gt = f32::from_bits(t8[l]);
+            pixel(&mut acc, l, xs, gx, gy, gt, inv_c2);
+        }
+    }
+    for i in chunks * LANES..n {
+        let xs = x0 + i as f32 * dx;
+        let gx = 0.25 * (f32::from_bits(right[i]) - f32::from_bits(left[i]));
+        let gy = 0.25 * (f32::from_bits(dn[i]) - f32::from_bits(up[i]));
+        pixel(&mut acc, 0, xs, gx, gy, f32::from_bits(d[i]), inv_c2);
+    }
+    let mut s = [0f32; NACC];
+    for (t, a) in s.iter_mut().zip(acc.iter()) {
+        *t = a.iter().sum();
+    }
+    let y2 = ys * ys;
+    for q in 0..3 {
+        let (s0, s1, s2) = (s[3 * q], s[3 * q + 1], s[3 * q + 2]);
+        let mq = &mut m.q[q];
+        mq[0] += s0;
+        mq[1] += s1;
+        mq[2] += ys * s0;
+        mq[3] += s2;
+        mq[4] += ys * s1;
+        mq[5] += y2 * s0;
+    }
+    for r in 0..2 {
+        let (t0, t1) = (s[9 + 2 * r], s[10 + 2 * r]);
+        let mr = &mut m.r[r];
+        mr[0] += t0;
+        mr[1] += t1;
+        mr[2] += ys * t0;
+    }
+    m.weight += s[13];
+    m.residual += s[14];
+}
+
+#[inline(always)]
+fn pixel(
+    acc: &mut [[f32; LANES]; NACC],
+    l: usize,
+    xs: f32,
+    gx: f32,
+    gy: f32,
+    gt: f32,
+    inv_c2: f32,
+) {
+    // NaN anywhere (tainted or outside) makes the pixel unusable
+    let ok = !(gx.is_nan() || gy.is_nan() || gt.is_nan());
+    let gx = if ok { gx } else { 0.0 };
+    let gy = if ok { gy } else { 0.0 };
+    let gt = if ok { gt } else { 0.0 };
+    let w = if ok { robust_weight(gt, inv_c2) } else { 0.0 };
+    let wgx = w * gx;
+    let wgy = w * gy;
+    let qxx = wgx * gx;
+    let qxy = wgx * gy;
+    let qyy = wgy * gy;
+    let rx = wgx * gt;
+    let ry = wgy * gt;
+    let x2 = xs * xs;
+    acc[0][l] += qxx;
+    acc[1][l] += xs * qxx;
+    acc[2][l] += x2 * qxx;
+    acc[3][l] += qxy;
+    acc[4][l] += xs * qxy;
+    acc[5][l] += x2 * qxy;
+    acc[6][l] += qyy;
+    acc[7][l] += xs * qyy;
+    acc[8][l] += x2 * qyy;
+    acc[9][l] += rx;
+    acc[10][l] += xs * rx;
+    acc[11][l] += ry;
+    acc[12][l] += xs * ry;
+    acc[13][l] += w;
+    acc[14][l] += w * gt * gt;
+}
+
+/// Linear polynomial c1 + cx·x + cy·y as (c1, cx, cy).
+type Lin = (f32, f32, f32);
+
+/// The x- and y-gradient coefficient vectors a and b of the row m = Gx·a + Gy·b.
+const A: [Lin; 6] = [
+    (1.0, 0.0, 0.0),
+    (0.0, 0.0, 0.0),
+    (0.0, 1.0, 0.0),
+    (0.0, 0.0, -1.0),
+    (0.0, 1.0, 0.0),
+    (0.0, 0.0, 1.0),
+];
+const B: [Lin; 6] = [
+    (0.0, 0.0, 0.0),
+    (1.0, 0.0, 0.0),
+    (0.0, 0.0, 1.0),
+    (0.0, 1.0, 0.0),
+    (0.0, 0.0, -1.0),
+    (0.0, 1.0, 0.0),
+];
+
+/// Σ_p coef(u·v)[p]·mom[p] over the monomials {1, x, y, x², xy, y²}.
+fn dot_product_poly(u: Lin, v: Lin, mom: &[f32; 6]) -> f32 {
+    let c = [
+        u.0 * v.0,
+        u.0 * v.1 + u.1 * v.0,
+        u.0 * v.2 + u.2 * v.0,
+        u.1 * v.1,
+        u.1 * v.2 + u.2 * v.1,
+        u.2 * v.2,
+    ];
+    c.iter().zip(mom).map(|(a, b)| a * b).sum()
+}
+
+impl Moments {
+    /// The normal equations N f = rhs (thesis eq. 2.4 premultiplied by mᵀ).
+    pub fn normal_equations(&self) -> ([[f32; 6]; 6], [f32; 6]) {
+        let mut n = [[0f32; 6]; 6];
+        for i in 0..6 {
+            for j in i..6 {
+                let v = dot_product_poly(A[i], A[j], &self.q[0])
+                    + dot_product_poly(A[i], B[j], &self.q[1])
+                    + dot_product_poly(B[i], A[j], &self.q[1])
+                    + dot_product_poly(B[i], B[j], &self.q[2]);
+                n[i][j] = v;
+                n[j][i] = v;
+            }
+        }
+        let mut rhs = [0f32; 6];
+        for (i, r) in rhs.iter_mut().enumerate() {
+            let lin = |u: Lin, mom: &[f32; 3]| u.0 * mom[0] + u.1 * mom[1] + u.2 * mom[2];
+            *r = -(lin(A[i], &self.r[0]) + lin(B[i], &self.r[1]));
+        }
+        (n, rhs)
+    }
+
+    /// Mean gradient energy (Gx² + Gy²) of the weighted pixels, in (gray levels/px)².
+    pub fn energy(&self) -> f32 {
+        if self.weight > 0.0 {
+            (self.q[0][0] + self.q[2][0]) / self.weight
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Runs a whole pass over a level: row `y` of S/D is filled one row ahead into a
+/// three-row ring (`ring`: `6·w` floats' worth of words), then accumulated.
+pub fn pass(
+    plane: &[u32],
+    w: usize,
+    h: usize,
+    warp: Option<&Affine>,
+    f: &Frame,
+    inv_c2: f32,
+    ring: &mut [u32],
+) -> Moments {
+    let mut m = Moments::default();
+    if w < 3 || h < 3 || ring.len() < 6 * w || plane.len() < w * h {
+        return m;
+    }
+    let ring = &mut ring[..6 * w];
+    fill_slot(ring, w, 0, plane, h, warp);
+    fill_slot(ring, w, 1, plane, h, warp);
+    for y in 1..h - 1 {
+        fill_slot(ring, w, y + 1, plane, h, warp);
+        let ys = (y as f32 - f.cy) / f.norm;
+        let row = |k: usize| &ring[(k % 3) * w..(k % 3 + 1) * w];
+        let d = &ring[(3 + y % 3) * w..(4 + y % 3) * w];
+        accumulate_row(row(y - 1), row(y), row(y + 1), d, ys, f, inv_c2, &mut m);
+    }
+    m
+}
+
+/// Fills ring slot `y % 3` (S in the first three rows, D in the last three).
+fn fill_slot(ring: &mut [u32], w: usize, y: usize, plane: &[u32], h: usize, warp: Option<&Affine>) {
+    let k = y % 3;
+    let (s_rows, d_rows) = ring.split_at_mut(3 * w);
+    fill_row(
+        plane,
+        w,
+        h,
+        y,
+        warp,
+        &mut s_rows[k * w..(k + 1) * w],
+        &mut d_rows[k * w..(k + 1) * w],
+    );
+}
+
+/// The reference: builds each row m explicitly and accumulates N and b in f64, over the
+/// same resampled rows as [`pass`].
+#[cfg(test)]
+pub fn naive_pass(
+    plane: &[u32],
+    w: usize,
+    h: usize,
+    warp: Option<&Affine>,
+    f: &Frame,
+    inv_c2: f32,
+) -> ([[f64; 6]; 6], [f64; 6]) {
+    extern crate std;
+    use std::vec;
+    let mut s = vec![vec![0f32; w]; h];
+    let mut d = vec![vec![0f32; w]; h];
+    let (mut sb, mut db) = (vec![0u32; w], vec![0u32; w]);
+    for y in 0..h {
+        fill_row(plane, w, h, y, warp, &mut sb, &mut db);
+        for x in 0..w {
+            s[y][x] = f32::from_bits(sb[x]);
+            d[y][x] = f32::from_bits(db[x]);
+        }
+    }
+    let mut n = [[0f64; 6]; 6];
+    let mut b = [0f64; 6];
+    for y in 1..h - 1 {
+        for x in 1..w - 1 {
+            let gx = 0.25 * (s[y][x + 1] - s[y][x - 1]);
+            let gy = 0.25 * (s[y + 1][x] - s[y - 1][x]);
+            let gt = d[y][x];
+            if gx.is_nan() || gy.is_nan() || gt.is_nan() {
+                continue;
+            }
+            let wt = robust_weight(gt, inv_c2) as f64;
+            let xs = ((x as f32 - f.cx) / f.norm) as f64;
+            let ys = ((y as f32 - f.cy) / f.norm) as f64;
+            let (gx, gy, gt) = (gx as f64, gy as f64, gt as f64);
+            let row = [
+                gx,
+                gy,
+                xs * gx + ys * gy,
+                xs * gy - ys * gx,
+                xs * gx - ys * gy,
+                ys * gx + xs * gy,
+            ];
+            for i in 0..6 {
+                for j in 0..6 {
+                    n[i][j] += wt * row[i] * row[j];
+                }
+                b[i] -= wt * row[i] * gt;
+            }
+        }
+    }
+    (n, b)
+}

@@ -1,0 +1,197 @@
+//! The 6×6 normal equations: Gaussian elimination with partial pivoting (thesis
+//! Algorithm 1 step 4) and a conditioning measure.
+//!
+//! **Conditioning.** The columns of the thesis's system have different units (pixels
+//! for the translations, pixels × coordinate for the four linear terms), so the raw
+//! eigenvalue spread says little. The matrix is first Jacobi-equilibrated,
+//! Ñ = D·N·D with D = diag(N)^(−1/2) (unit diagonal: every column counts alike), and
+//! its reciprocal condition number λmin/λmax is computed with cyclic Jacobi rotations
+//! (a fixed 8 sweeps of 15 rotations: bounded work). It is 1 for perfectly independent
+//! columns and 0 when some combination of the six parameters leaves the image
+//! unchanged, e.g. sliding along a single straight edge (aperture problem).
+
+use crate::math;
+
+/// Solves `n·x = b` by Gaussian elimination with partial pivoting. `None` when a pivot
+/// is zero or not finite (singular system).
+pub fn solve6(mut n: [[f32; 6]; 6], mut b: [f32; 6]) -> Option<[f32; 6]> {
+    for col in 0..6 {
+        // the row with the largest entry in this column becomes the pivot row
+        let mut piv = col;
+        for r in col + 1..6 {
+            if math::abs(n[r][col]) > math::abs(n[piv][col]) {
+                piv = r;
+            }
+        }
+        n.swap(col, piv);
+        b.swap(col, piv);
+        let p = n[col][col];
+        if !p.is_finite() || p == 0.0 {
+            return None;
+        }
+        for r in col + 1..6 {
+            let f = n[r][col] / p;
+            if f != 0.0 {
+                for c in col..6 {
+                    n[r][c] -= f * n[col][c];
+                }
+                b[r] -= f * b[col];
+            }
+        }
+    }
+    let mut x = [0f32; 6];
+    for r in (0..6).rev() {
+        let mut s = b[r];
+        for c in r + 1..6 {
+            s -= n[r][c] * x[c];
+        }
+        x[r] = s / n[r][r];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// Reciprocal condition number λmin/λmax of the Jacobi-equilibrated symmetric matrix
+/// (0 when a diagonal entry is zero or anything is not finite).
+pub fn rcond(n: &[[f32; 6]; 6]) -> f32 {
+    let mut dinv = [0f32; 6];
+    for i in 0..6 {
+        let d = n[i][i];
+        if !d.is_finite() || d <= 0.0 {
+            return 0.0;
+        }
+        dinv[i] = 1.0 / math::sqrt(d);
+    }
+    let mut a = [[0f32; 6]; 6];
+    for i in 0..6 {
+        for j in 0..6 {
+            a[i][j] = n[i][j] * dinv[i] * dinv[j];
+        }
+    }
+    let ev = jacobi_eigenvalues(a);
+    let (mut lo, mut hi) = (f32::INFINITY, 0f32);
+    for &e in &ev {
+        if !e.is_finite() {
+            return 0.0;
+        }
+        lo = lo.min(e);
+        hi = hi.max(e);
+    }
+    if hi > 0.0 {
+        (lo / hi).max(0.0)
+    } else {
+        0.0
+    }
+}
+
+/// Eigenvalues of a symmetric 6×6 matrix by cyclic Jacobi rotations (8 sweeps).
+pub fn jacobi_eigenvalues(mut a: [[f32; 6]; 6]) -> [f32; 6] {
+    for _ in 0..8 {
+        let mut off = 0.0;
+        for p in 0..6 {
+            for q in p + 1..6 {
+                off += a[p][q] * a[p][q];
+            }
+        }
+        if off.is_nan() || off <= 1e-24 {
+            break;
+        }
+        for p in 0..6 {
+            for q in p + 1..6 {
+                let apq = a[p][q];
+                if math::abs(apq) < 1e-30 {
+                    continue;
+                }
+                // rotation angle that zeroes a[p][q]
+                let theta = (a[q][q] - a[p][p]) / (2.0 * apq);
+                let t = if theta >= 0.0 {
+                    1.0 / (theta + math::sqrt(1.0 + theta * theta))
+                } else {
+                    -1.0 / (-theta + math::sqrt(1.0 + theta * theta))
+                };
+                let c = 1.0 / math::sqrt(1.0 + t * t);
+                let s = t * c;
+                for k in 0..6 {
+                    let akp = a[k][p];
+                    let akq = a[k][q];
+                    a[k][p] = c * akp - s * akq;
+                    a[k][q] = s * akp + c * akq;
+                }
+                for k in 0..6 {
+                    let apk = a[p][k];
+                    let aqk = a[q][k];
+                    a[p][k] = c * apk - s * aqk;
+                    a[q][k] = s * apk + c * aqk;
+                }
+            }
+        }
+    }
+    [a[0][0], a[1][1], a[2][2], a[3][3], a[4][4], a[5][5]]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn partial_pivoting_solves_system_with_zero_leading_entry() {
+        // a zero in n[0][0] defeats elimination without pivoting
+        let mut n = [[0f32; 6]; 6];
+        for i in 0..6 {
+            for j in 0..6 {
+                n[i][j] = if i == j {
+                    4.0
+                } else {
+                    1.0 / (1.0 + (i + j) as f32)
+                };
+            }
+        }
+        n[0][0] = 0.0;
+        let x_true = [1.0, -2.0, 0.5, 3.0, -1.0, 0.25];
+        let mut b = [0f32; 6];
+        for i in 0..6 {
+            b[i] = (0..6).map(|j| n[i][j] * x_true[j]).sum();
+        }
+        let x = solve6(n, b).unwrap();
+        for i in 0..6 {
+            assert!(math::abs(x[i] - x_true[i]) < 1e-4, "{x:?}");
+        }
+    }
+
+    #[test]
+    fn singular_system_has_no_solution_and_zero_rcond() {
+        let mut n = [[1f32; 6]; 6];
+        n[0][0] = 2.0;
+        assert!(solve6([[0.0; 6]; 6], [1.0; 6]).is_none());
+        assert!(rcond(&n) < 1e-5);
+        assert_eq!(rcond(&[[0.0; 6]; 6]), 0.0);
+    }
+
+    #[test]
+    fn jacobi_finds_eigenvalues_of_known_matrix() {
+        // diag(1..6) rotated by a Givens rotation in the (0,5) plane keeps its spectrum
+        let mut a = [[0f32; 6]; 6];
+        for i in 0..6 {
+            a[i][i] = (i + 1) as f32;
+        }
+        let (c, s) = (0.8f32, 0.6f32);
+        let (a00, a55) = (a[0][0], a[5][5]);
+        a[0][0] = c * c * a00 + s * s * a55;
+        a[5][5] = s * s * a00 + c * c * a55;
+        a[0][5] = c * s * (a55 - a00);
+        a[5][0] = a[0][5];
+        let mut ev = jacobi_eigenvalues(a);
+        ev.sort_by(|x, y| x.partial_cmp(y).unwrap());
+        for (i, e) in ev.iter().enumerate() {
+            assert!(math::abs(e - (i + 1) as f32) < 1e-4, "{ev:?}");
+        }
+    }
+
+    #[test]
+    fn rcond_of_identity_is_one_and_ignores_column_scale() {
+        let mut n = [[0f32; 6]; 6];
+        for i in 0..6 {
+            n[i][i] = [1.0, 10.0, 100.0, 1e3, 1e4, 1e5][i];
+        }
+        assert!(math::abs(rcond(&n) - 1.0) < 1e-6);
+    }
+}
