@@ -14,6 +14,7 @@ pub mod ingest;
 pub mod math;
 pub mod median;
 pub mod param;
+pub mod particle;
 pub mod pipeline;
 pub mod preset;
 pub mod report;

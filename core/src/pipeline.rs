@@ -17,7 +17,7 @@ use crate::image::ImageView;
 use crate::ingest::{self, Frame, IngestError, IngestParams};
 use crate::median::{MedianParams, TemporalMedian};
 use crate::param::{FieldInfo, ParamError, Tunable};
-use crate::tracks::{TrackCounters, TrackParams, TrackPool, Tracks};
+use crate::tracks::{GaborScorer, TrackCounters, TrackParams, TrackPool, Tracks};
 
 /// Every runtime parameter of the pipeline.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -169,10 +169,7 @@ impl Counters {
         self.frames = self.frames.saturating_add(o.frames);
         self.no_motion = self.no_motion.saturating_add(o.no_motion);
         self.detect.add(&o.detect);
-        self.track.spawned = self.track.spawned.saturating_add(o.track.spawned);
-        self.track.removed = self.track.removed.saturating_add(o.track.removed);
-        self.track.merged = self.track.merged.saturating_add(o.track.merged);
-        self.track.pool_full = self.track.pool_full.saturating_add(o.track.pool_full);
+        self.track.add(&o.track);
     }
 }
 
@@ -533,8 +530,13 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
             );
             probe(Stage::Detect);
             // 7–9. tracking
-            counters.track = self.tracks.step(
+            // The trackers measure edges with the detector's Gabor filters.
+            let scorer = GaborScorer {
                 img,
+                params: p.detect.gabor,
+            };
+            counters.track = self.tracks.step(
+                &scorer,
                 &motion,
                 &out.detections,
                 &p.track,

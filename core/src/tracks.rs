@@ -1,44 +1,174 @@
-//! Many particle-filter trackers sharing the frame's motion (SPEC §3.8–9, thesis 3.2.7).
+//! Many particle-filter trackers sharing the frame's motion (SPEC §3.8–9, thesis §3.2.7,
+//! Algorithm 7 lines 6–22).
 //!
-//! STUB: the foundation fixes the interface; the trackers land with the tracking issue.
+//! [`TrackPool`] holds up to [`M_MAX`] trackers, each a [`particle::Filter`] plus a stable
+//! id, an age and its current mean line. [`TrackPool::step`] does one frame:
+//!
+//! 1. **Match.** Every tracker's last mean is carried by the frame's motion (the
+//!    prediction). Each detection goes to the tracker whose prediction is most similar
+//!    (signed [`similarity`], so the top and bottom edges of a bar never match each
+//!    other), if S < `match_threshold`. A tracker matched by several detections uses the
+//!    most similar one (thesis: "in the case of multiple matches, the best match is used").
+//! 2. **Track.** Every tracker moves its particles by the motion, proposes with α around
+//!    its matched detection (α = 0 without one), weights by the Gabor strength of each
+//!    particle and resamples ([`particle`]).
+//! 3. **Survive.** A tracker *passes* a frame when its mean's modified Gabor strength
+//!    (Algorithm 5) is at least `gamma_track` and its mean's Gabor strength at least
+//!    `min_strength` (a blank patch has no edge for the modified Gabor's ratio to
+//!    measure); while it is unconfirmed its mean must also have stayed within
+//!    `match_threshold` (similarity) of its prediction — a rigid edge moves with the
+//!    frame, a tracker hopping between snow flakes does not. A tracker that fails is
+//!    removed — unless it is *confirmed* (it passed its first `confirm` frames in a row)
+//!    and has not failed on more than `patience` frames in a row: a confirmed edge may
+//!    coast, unreported, through a short occlusion or a blanked-out stretch. Trackers
+//!    whose mean leaves the frame are removed as well (`exited`).
+//! 4. **Spawn.** Detections that matched no tracker start new trackers, strongest first,
+//!    with particles drawn around the detection (eq. 3.4); a newborn then runs one
+//!    filter step on the same frame with zero motion (Algorithm 7 line 9) and the
+//!    survival test (a newborn is not confirmed, so it must pass at once).
+//!    **Full pool:** spawning happens after step 3 has freed the slots of this frame's
+//!    dead trackers; a detection that still finds no free slot is dropped and counted in
+//!    [`TrackCounters::pool_full`]. Established trackers are never evicted for a new
+//!    detection: marine snow is often stronger than the edges worth keeping.
+//! 5. **Merge.** Trackers are visited strongest first and each removes every weaker
+//!    tracker whose mean is within `merge_threshold` of its own (thesis: "only the
+//!    particle filter with the strongest mean edge strength is retained"). "Stronger"
+//!    is ordered by: confirmed before unconfirmed (a newborn duplicate never replaces the
+//!    established track of the same edge, so ids stay stable), then the mean's Gabor
+//!    strength times its length (G is contrast per unit length; a short segment on a
+//!    snow flake can out-score a long edge on G alone), then age, then lower id. The
+//!    result does not depend on where trackers sit in the pool.
+//!
+//! The frame's [`Tracks`] are the trackers that passed this frame (a coasting tracker is
+//! alive but not reported), sorted by id. Ids count up from 0 from the pool's creation
+//! or [`reset`](TrackPool::reset) and are never reused while their tracker lives.
+//!
+//! **Randomness.** Tracker `id` draws from its own stream,
+//! [`particle::stream`]`(seed, id)`, created at its birth: results do not depend on the
+//! order in which trackers are processed or on which slot they occupy. Changing `seed`
+//! between frames affects trackers born afterwards.
+//!
+//! **Cost per frame**: at most `M_MAX·D_MAX` cheap similarity pre-tests (+ exact S for
+//! the plausible pairs) for matching, `M_MAX²/2` for merging, and per tracker
+//! `particles + 2` Gabor strengths and one modified Gabor strength; everything else is
+//! O(particles). With the defaults (32 trackers × 30 particles) that is 1,024 Gabor
+//! evaluations and 32 modified Gabor evaluations, whatever the image contains. No
+//! allocation; the pool is about 17 KiB, `const fn new()`.
 
 use crate::detect::Detection;
 use crate::flow::Motion;
-use crate::geometry::Line;
+use crate::gabor::{self, GaborParams};
+use crate::geometry::{Affine, Line};
 use crate::image::ImageView;
-use crate::param::{field, FieldInfo, Tunable};
+use crate::param::{field, FieldInfo, ParamError, Tunable};
+use crate::particle::{self, Filter, FilterConfig, Particle, Spread};
+use crate::similarity::similarity;
+use crate::{detect, math};
 
 /// Tracker pool capacity `M`.
 pub const M_MAX: usize = 32;
-/// Particles per tracker `N`.
-pub const N_PARTICLES: usize = 30;
+/// Particles per tracker `N` (capacity; the `particles` parameter may use fewer).
+pub const N_PARTICLES: usize = particle::N_MAX;
 
 /// One reported track.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Track {
     /// Stable id for the tracker's whole life.
     pub id: u32,
-    /// The mean particle as a line.
+    /// The mean particle as a line (bright side on the right walking p1→p2).
     pub line: Line,
     /// Gabor strength of the mean line.
     pub strength: f32,
-    /// Frames since the tracker was born.
+    /// Frames since the tracker was born (0 on its first frame).
     pub age: u32,
 }
 
 /// The frame's tracks.
 pub type Tracks = heapless::Vec<Track, M_MAX>;
 
-/// Tracker configuration.
+/// Tracker configuration (section `track`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackParams {
-    /// Minimum modified-Gabor strength for a track to survive (thesis γtrack).
+    /// Minimum modified-Gabor strength of a tracker's mean to pass a frame (γtrack).
     pub gamma_track: f32,
+    /// Minimum Gabor strength of a tracker's mean to pass a frame.
+    pub min_strength: f32,
+    /// Fraction α of proposals drawn around the matched detection (eq. 3.5).
+    pub alpha: f32,
+    /// σ of the observation likelihood exp(−(1 − G)²/2σ²) (eq. 3.6), strength units.
+    pub sigma_obs: f32,
+    /// Random-walk σ of the centre, pixels (eq. 3.3).
+    pub walk_pos: f32,
+    /// Random-walk σ of the orientation, degrees.
+    pub walk_theta: f32,
+    /// Random-walk σ of the half-length, pixels.
+    pub walk_len: f32,
+    /// σ of the centre around a detection, pixels (eqs. 3.4, 3.5).
+    pub det_pos: f32,
+    /// σ of the orientation around a detection, degrees.
+    pub det_theta: f32,
+    /// σ of the half-length around a detection, pixels.
+    pub det_len: f32,
+    /// σ of a matched detection's length as a measurement of the track's, relative.
+    pub det_len_obs: f32,
+    /// A detection matches a tracker when S(prediction, detection) is below this (px).
+    pub match_threshold: f32,
+    /// Two trackers merge when S between their means is below this (px).
+    pub merge_threshold: f32,
+    /// Failing frames in a row a confirmed tracker survives.
+    pub patience: u32,
+    /// Passing frames that confirm a tracker.
+    pub confirm: u32,
+    /// Shortest line a particle may describe (pixels).
+    pub min_length: f32,
+    /// Particles per tracker (at most `N_PARTICLES`).
+    pub particles: u32,
 }
 
 impl TrackParams {
-    /// Defaults.
-    pub const DEFAULT: Self = Self { gamma_track: 0.4 };
+    /// Defaults: the thesis's γtrack = 0.4 and N = 30; the rest documented choices (see
+    /// `docs/tracking.md`).
+    pub const DEFAULT: Self = Self {
+        gamma_track: 0.4,
+        min_strength: 0.01,
+        alpha: 0.25,
+        sigma_obs: 0.05,
+        walk_pos: 1.0,
+        walk_theta: 1.5,
+        walk_len: 3.0,
+        det_pos: 1.0,
+        det_theta: 2.0,
+        det_len: 3.0,
+        det_len_obs: 0.1,
+        match_threshold: 3.0,
+        merge_threshold: 1.5,
+        patience: 5,
+        confirm: 5,
+        min_length: 30.0,
+        particles: N_PARTICLES as u32,
+    };
+
+    fn filter_config(&self, width: usize, height: usize) -> FilterConfig {
+        let deg = core::f32::consts::PI / 180.0;
+        FilterConfig {
+            particles: self.particles as usize,
+            alpha: self.alpha,
+            walk: Spread {
+                pos: self.walk_pos,
+                theta: self.walk_theta * deg,
+                len: self.walk_len,
+            },
+            detection: Spread {
+                pos: self.det_pos,
+                theta: self.det_theta * deg,
+                len: self.det_len,
+            },
+            sigma_obs: self.sigma_obs,
+            det_len_obs: self.det_len_obs,
+            min_half_len: 0.5 * self.min_length,
+            max_half_len: 0.5 * math::hypot(width as f32, height as f32),
+        }
+    }
 }
 
 impl Default for TrackParams {
@@ -49,23 +179,135 @@ impl Default for TrackParams {
 
 impl Tunable for TrackParams {
     const SECTION: &'static str = "track";
-    const FIELDS: &'static [FieldInfo] = &[field(
-        "gamma_track",
-        "minimum modified-Gabor strength for a track to survive (0..1)",
-        0.0,
-        1.0,
-        false,
-    )];
+    const FIELDS: &'static [FieldInfo] = &[
+        field(
+            "gamma_track",
+            "minimum modified-Gabor strength of a track's mean to pass a frame (0..1)",
+            0.0,
+            1.0,
+            false,
+        ),
+        field(
+            "min_strength",
+            "minimum Gabor strength (contrast) of a track's mean to pass a frame",
+            0.0,
+            1.0,
+            false,
+        ),
+        field(
+            "alpha",
+            "fraction of particles proposed around the matched detection (eq. 3.5)",
+            0.0,
+            0.95,
+            false,
+        ),
+        field(
+            "sigma_obs",
+            "sigma of the likelihood exp(-(1-G)^2/2sigma^2), strength units (eq. 3.6)",
+            0.005,
+            1.0,
+            false,
+        ),
+        field("walk_pos", "random-walk sigma of the centre (px)", 0.0, 20.0, false),
+        field("walk_theta", "random-walk sigma of the angle (degrees)", 0.0, 45.0, false),
+        field("walk_len", "random-walk sigma of the half-length (px)", 0.0, 50.0, false),
+        field("det_pos", "sigma of the centre around a detection (px)", 0.01, 20.0, false),
+        field("det_theta", "sigma of the angle around a detection (degrees)", 0.01, 45.0, false),
+        field("det_len", "sigma of the half-length around a detection (px)", 0.01, 50.0, false),
+        field(
+            "det_len_obs",
+            "sigma of a matched detection's length as a measurement of the track's (fraction; 0 = off)",
+            0.0,
+            2.0,
+            false,
+        ),
+        field(
+            "match_threshold",
+            "a detection matches a track when their similarity is below this (px)",
+            0.0,
+            100.0,
+            false,
+        ),
+        field(
+            "merge_threshold",
+            "two tracks merge when their similarity is below this (px)",
+            0.0,
+            100.0,
+            false,
+        ),
+        field(
+            "patience",
+            "failing frames in a row a confirmed track survives",
+            0.0,
+            1000.0,
+            true,
+        ),
+        field("confirm", "passing frames that confirm a track", 1.0, 1000.0, true),
+        field("min_length", "shortest line a particle may describe (px)", 2.0, 1000.0, false),
+        field(
+            "particles",
+            "particles per tracker (at most the build's N_PARTICLES = 30)",
+            1.0,
+            N_PARTICLES as f64,
+            true,
+        ),
+    ];
+
     fn get(&self, name: &str) -> Option<f64> {
+        Some(match name {
+            "gamma_track" => self.gamma_track as f64,
+            "min_strength" => self.min_strength as f64,
+            "alpha" => self.alpha as f64,
+            "sigma_obs" => self.sigma_obs as f64,
+            "walk_pos" => self.walk_pos as f64,
+            "walk_theta" => self.walk_theta as f64,
+            "walk_len" => self.walk_len as f64,
+            "det_pos" => self.det_pos as f64,
+            "det_theta" => self.det_theta as f64,
+            "det_len" => self.det_len as f64,
+            "det_len_obs" => self.det_len_obs as f64,
+            "match_threshold" => self.match_threshold as f64,
+            "merge_threshold" => self.merge_threshold as f64,
+            "patience" => self.patience as f64,
+            "confirm" => self.confirm as f64,
+            "min_length" => self.min_length as f64,
+            "particles" => self.particles as f64,
+            _ => return None,
+        })
+    }
+
+    fn set_unchecked(&mut self, name: &str, value: f64) {
+        let v = value as f32;
         match name {
-            "gamma_track" => Some(self.gamma_track as f64),
-            _ => None,
+            "gamma_track" => self.gamma_track = v,
+            "min_strength" => self.min_strength = v,
+            "alpha" => self.alpha = v,
+            "sigma_obs" => self.sigma_obs = v,
+            "walk_pos" => self.walk_pos = v,
+            "walk_theta" => self.walk_theta = v,
+            "walk_len" => self.walk_len = v,
+            "det_pos" => self.det_pos = v,
+            "det_theta" => self.det_theta = v,
+            "det_len" => self.det_len = v,
+            "det_len_obs" => self.det_len_obs = v,
+            "match_threshold" => self.match_threshold = v,
+            "merge_threshold" => self.merge_threshold = v,
+            "patience" => self.patience = value as u32,
+            "confirm" => self.confirm = value as u32,
+            "min_length" => self.min_length = v,
+            "particles" => self.particles = value as u32,
+            _ => {}
         }
     }
-    fn set_unchecked(&mut self, name: &str, value: f64) {
-        if name == "gamma_track" {
-            self.gamma_track = value as f32;
+
+    fn validate_rules(&self) -> Result<(), ParamError> {
+        if self.merge_threshold > self.match_threshold {
+            return Err(ParamError::Inconsistent {
+                field: "merge_threshold",
+                rule: "merge_threshold must not exceed match_threshold (a detection this close to a track would spawn a duplicate that is merged at once)",
+            });
         }
+        Ok(())
     }
 }
 
@@ -80,6 +322,10 @@ pub struct TrackCounters {
     pub merged: u32,
     /// Detections that could not start a tracker because the pool was full.
     pub pool_full: u32,
+    /// Trackers removed because their mean left the frame (or stopped being finite).
+    pub exited: u32,
+    /// Detections that matched an existing tracker.
+    pub matched: u32,
 }
 
 impl TrackCounters {
@@ -89,11 +335,157 @@ impl TrackCounters {
         removed: 0,
         merged: 0,
         pool_full: 0,
+        exited: 0,
+        matched: 0,
     };
+
+    /// Adds `o` into `self` (saturating).
+    pub fn add(&mut self, o: &TrackCounters) {
+        self.spawned = self.spawned.saturating_add(o.spawned);
+        self.removed = self.removed.saturating_add(o.removed);
+        self.merged = self.merged.saturating_add(o.merged);
+        self.pool_full = self.pool_full.saturating_add(o.pool_full);
+        self.exited = self.exited.saturating_add(o.exited);
+        self.matched = self.matched.saturating_add(o.matched);
+    }
+}
+
+/// How trackers score a line: the Gabor strength G (weights, reported strength, merge
+/// order) and the modified Gabor strength (survival). The pipeline uses [`GaborScorer`];
+/// tests and accelerated targets may plug in their own.
+pub trait EdgeScorer {
+    /// Frame width and height in pixels.
+    fn size(&self) -> (usize, usize);
+    /// Gabor strength G of `line` (≈ contrast of a step edge, signed by the bright side).
+    fn strength(&self, line: &Line) -> f32;
+    /// Modified Gabor strength of `line` (≈ 1 for a long uniform edge).
+    fn support(&self, line: &Line) -> f32;
+}
+
+/// The Gabor filters of [`crate::gabor`] on one frame.
+#[derive(Debug, Clone, Copy)]
+pub struct GaborScorer<'a> {
+    /// The preprocessed frame.
+    pub img: ImageView<'a, u8>,
+    /// The filters' shape.
+    pub params: GaborParams,
+}
+
+impl EdgeScorer for GaborScorer<'_> {
+    fn size(&self) -> (usize, usize) {
+        (self.img.width(), self.img.height())
+    }
+    fn strength(&self, line: &Line) -> f32 {
+        gabor::strength(self.img, line, &self.params)
+    }
+    fn support(&self, line: &Line) -> f32 {
+        gabor::modified_strength(self.img, line, &self.params)
+    }
+}
+
+/// One live tracker.
+#[derive(Debug, Clone)]
+struct Tracker {
+    id: u32,
+    age: u32,
+    hits: u32,
+    missed: u32,
+    filter: Filter,
+    line: Line,
+    strength: f32,
+    visible: bool,
+}
+
+/// Why a tracker died on this frame.
+enum Fate {
+    Lives,
+    Weak,
+    Exited,
+}
+
+impl Tracker {
+    /// Scores the filter's new mean and applies the survival rule.
+    fn judge<S: EdgeScorer>(
+        &mut self,
+        mean: &Particle,
+        pred: &Line,
+        scorer: &S,
+        p: &TrackParams,
+        size: (f32, f32),
+    ) -> Fate {
+        let (w, h) = size;
+        let line = mean.line();
+        let inside = (0.0..=w - 1.0).contains(&mean.cx) && (0.0..=h - 1.0).contains(&mean.cy);
+        if !line.is_finite() || !inside {
+            return Fate::Exited;
+        }
+        let g = scorer.strength(&line);
+        let strength = if g.is_finite() { g } else { 0.0 };
+        let support = scorer.support(&line);
+        // A rigid edge moves with the frame's motion: while a tracker is unconfirmed, a
+        // mean that jumped away from its prediction is chasing snow and fails. (A
+        // confirmed tracker may jump back onto its edge after coasting.)
+        let steady = self.hits >= p.confirm || sim(pred, &line) < p.match_threshold;
+        let pass = strength >= p.min_strength && support >= p.gamma_track && steady;
+        self.line = line;
+        self.strength = strength;
+        self.visible = pass;
+        if pass {
+            self.hits = self.hits.saturating_add(1);
+            self.missed = 0;
+            Fate::Lives
+        } else {
+            self.missed = self.missed.saturating_add(1);
+            if self.hits >= p.confirm && self.missed <= p.patience {
+                Fate::Lives
+            } else {
+                Fate::Weak
+            }
+        }
+    }
+}
+
+/// Cheap necessary condition for a finite S(a, b) (SPEC §3.7's first step, with a
+/// little slack so it never rejects a pair the exact measure would accept).
+#[inline]
+fn may_be_similar(a: &Line, b: &Line) -> bool {
+    let (ax, ay) = (a.x2 - a.x1, a.y2 - a.y1);
+    let (bx, by) = (b.x2 - b.x1, b.y2 - b.y1);
+    let la = math::hypot(ax, ay);
+    let lb = math::hypot(bx, by);
+    // orientations more than 45° apart (with slack): cos Δθ < cos 45°
+    let dot = ax * bx + ay * by;
+    if dot < 0.70 * la * lb {
+        return false;
+    }
+    let dx = 0.5 * (a.x1 + a.x2 - b.x1 - b.x2);
+    let dy = 0.5 * (a.y1 + a.y2 - b.y1 - b.y2);
+    let reach = 0.5 * (la + lb) * 1.01 + 1e-3;
+    dx * dx + dy * dy <= reach * reach
+}
+
+/// S(a, b) if it can be finite, else ∞ (skips the exact measure for hopeless pairs).
+#[inline]
+fn sim(a: &Line, b: &Line) -> f32 {
+    if may_be_similar(a, b) {
+        let s = similarity(a, b);
+        if s.is_nan() {
+            f32::INFINITY
+        } else {
+            s
+        }
+    } else {
+        f32::INFINITY
+    }
+}
+
+fn usable(d: &Detection) -> bool {
+    d.line.is_finite() && d.strength.is_finite() && d.strength > 0.0 && d.line.length() > 0.0
 }
 
 /// The pool of trackers.
 pub struct TrackPool {
+    slots: [Option<Tracker>; M_MAX],
     next_id: u32,
 }
 
@@ -104,27 +496,628 @@ impl Default for TrackPool {
 }
 
 impl TrackPool {
-    /// An empty pool.
+    /// An empty pool (a `const fn`: it can live in a `static`).
     pub const fn new() -> Self {
-        Self { next_id: 0 }
+        Self {
+            slots: [const { None }; M_MAX],
+            next_id: 0,
+        }
     }
 
-    /// Removes every tracker.
+    /// Removes every tracker and restarts ids from 0.
     pub fn reset(&mut self) {
+        for s in self.slots.iter_mut() {
+            *s = None;
+        }
         self.next_id = 0;
     }
 
-    /// One frame of tracking: writes the surviving tracks into `out`.
-    pub fn step(
+    /// Live trackers (reported or coasting).
+    pub fn len(&self) -> usize {
+        self.slots.iter().filter(|s| s.is_some()).count()
+    }
+
+    /// True when no tracker lives.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The particles of tracker `id`, if it lives (for overlays like thesis fig. 3.7).
+    pub fn particles(&self, id: u32) -> Option<&[Particle]> {
+        self.slots
+            .iter()
+            .flatten()
+            .find(|t| t.id == id)
+            .map(|t| t.filter.particles())
+    }
+
+    fn alloc_id(&mut self) -> u32 {
+        // Skip ids still in use after a (very long) wrap-around: at most M_MAX + 1 tries.
+        for _ in 0..=M_MAX {
+            let id = self.next_id;
+            self.next_id = self.next_id.wrapping_add(1);
+            if !self.slots.iter().flatten().any(|t| t.id == id) {
+                return id;
+            }
+        }
+        self.next_id
+    }
+
+    /// One frame of tracking: `scorer` measures edges on the current preprocessed frame
+    /// (in the pipeline a [`GaborScorer`]), `motion` maps the previous frame to this one,
+    /// `detections` are this frame's; the frame's tracks are written into `out`.
+    /// Bounded work: see the module docs.
+    pub fn step<S: EdgeScorer>(
         &mut self,
-        _img: ImageView<'_, u8>,
-        _motion: &Motion,
-        _detections: &[Detection],
-        _params: &TrackParams,
-        _seed: u64,
+        scorer: &S,
+        motion: &Motion,
+        detections: &[Detection],
+        params: &TrackParams,
+        seed: u64,
         out: &mut Tracks,
     ) -> TrackCounters {
+        let mut c = TrackCounters::ZERO;
         out.clear();
-        TrackCounters::default()
+        let (w, h) = scorer.size();
+        let (wf, hf) = (w as f32, h as f32);
+        let cfg = params.filter_config(w, h);
+        let map = if motion.map.is_finite() {
+            motion.map
+        } else {
+            Affine::IDENTITY
+        };
+        let dets = detections.get(..detect::D_MAX).unwrap_or(detections);
+
+        // 1. match each detection to the most similar prediction
+        let mut pred = [Line::default(); M_MAX];
+        for (p, t) in pred.iter_mut().zip(self.slots.iter()) {
+            if let Some(t) = t {
+                *p = map.apply_line(&t.line);
+            }
+        }
+        let mut det_matched = [false; detect::D_MAX];
+        let mut best_det: [Option<(f32, usize)>; M_MAX] = [None; M_MAX];
+        for ((di, d), m) in dets.iter().enumerate().zip(det_matched.iter_mut()) {
+            if !usable(d) {
+                continue;
+            }
+            let mut best: Option<(f32, usize)> = None;
+            for (slot, (t, p)) in self.slots.iter().zip(pred.iter()).enumerate() {
+                if t.is_none() {
+                    continue;
+                }
+                let s = sim(p, &d.line);
+                if s < params.match_threshold && best.is_none_or(|(b, _)| s < b) {
+                    best = Some((s, slot));
+                }
+            }
+            if let Some((s, slot)) = best {
+                *m = true;
+                c.matched += 1;
+                if let Some(bd) = best_det.get_mut(slot) {
+                    if bd.is_none_or(|(b, _)| s < b) {
+                        *bd = Some((s, di));
+                    }
+                }
+            }
+        }
+
+        // 2–3. track and judge every existing tracker
+        for ((slot, bd), pr) in self.slots.iter_mut().zip(best_det.iter()).zip(pred.iter()) {
+            let Some(t) = slot else { continue };
+            t.filter.apply_motion(&map, &cfg);
+            let det = bd.and_then(|(_, di)| dets.get(di)).map(|d| d.line.params());
+            let est = t.filter.step(det.as_ref(), &cfg, |l| scorer.strength(l));
+            t.age = t.age.saturating_add(1);
+            match t.judge(&est.mean, pr, scorer, params, (wf, hf)) {
+                Fate::Lives => {}
+                Fate::Weak => {
+                    c.removed += 1;
+                    *slot = None;
+                }
+                Fate::Exited => {
+                    c.exited += 1;
+                    *slot = None;
+                }
+            }
+        }
+
+        // 4. spawn for unmatched detections, strongest first
+        let mut order: heapless::Vec<usize, { detect::D_MAX }> = heapless::Vec::new();
+        for (di, (d, &m)) in dets.iter().zip(det_matched.iter()).enumerate() {
+            if !m && usable(d) {
+                let _ = order.push(di);
+            }
+        }
+        sort_by_key_desc(&mut order, |&di| dets.get(di).map_or(0.0, |d| d.strength));
+        for &di in order.iter() {
+            let Some(d) = dets.get(di) else { continue };
+            let Some(free) = self.slots.iter().position(|s| s.is_none()) else {
+                c.pool_full += 1;
+                continue;
+            };
+            let id = self.alloc_id();
+            let mu = d.line.params();
+            let mut filter = Filter::new(&mu, &cfg, particle::stream(seed, id));
+            let est = filter.step(Some(&mu), &cfg, |l| scorer.strength(l));
+            let mut t = Tracker {
+                id,
+                age: 0,
+                hits: 0,
+                missed: 0,
+                filter,
+                line: d.line,
+                strength: d.strength,
+                visible: false,
+            };
+            c.spawned += 1;
+            match t.judge(&est.mean, &d.line, scorer, params, (wf, hf)) {
+                Fate::Lives => {
+                    if let Some(s) = self.slots.get_mut(free) {
+                        *s = Some(t);
+                    }
+                }
+                Fate::Weak => c.removed += 1,
+                Fate::Exited => c.exited += 1,
+            }
+        }
+
+        // 5. merge similar trackers, strongest first
+        let mut live: heapless::Vec<usize, M_MAX> = heapless::Vec::new();
+        for (slot, t) in self.slots.iter().enumerate() {
+            if t.is_some() {
+                let _ = live.push(slot);
+            }
+        }
+        let confirm = params.confirm;
+        let rank = |slot: &usize| -> (bool, f32, u32, u32) {
+            match self.slots.get(*slot).and_then(|t| t.as_ref()) {
+                Some(t) => (
+                    t.hits >= confirm,
+                    t.strength * t.line.length(),
+                    t.age,
+                    u32::MAX - t.id,
+                ),
+                None => (false, f32::NEG_INFINITY, 0, 0),
+            }
+        };
+        sort_by_key_desc(&mut live, rank);
+        for i in 0..live.len() {
+            let Some(a) = live
+                .get(i)
+                .and_then(|&s| self.slots.get(s))
+                .and_then(|t| t.as_ref())
+            else {
+                continue;
+            };
+            let la = a.line;
+            for j in i + 1..live.len() {
+                let Some(&sj) = live.get(j) else { continue };
+                let Some(slot_b) = self.slots.get_mut(sj) else {
+                    continue;
+                };
+                if let Some(b) = slot_b {
+                    if sim(&la, &b.line) < params.merge_threshold {
+                        *slot_b = None;
+                        c.merged += 1;
+                    }
+                }
+            }
+        }
+
+        // the frame's tracks: passed this frame, by id
+        for t in self.slots.iter().flatten() {
+            if t.visible {
+                let _ = out.push(Track {
+                    id: t.id,
+                    line: t.line,
+                    strength: t.strength,
+                    age: t.age,
+                });
+            }
+        }
+        sort_by_key_desc(out, |t| u32::MAX - t.id);
+        c
+    }
+}
+
+/// Stable insertion sort, largest key first (n ≤ 64: at most ~2,000 comparisons).
+/// Keys compare by `PartialOrd`; NaN keys sort last.
+fn sort_by_key_desc<T: Copy, K: PartialOrd, F: Fn(&T) -> K>(v: &mut [T], key: F) {
+    for i in 1..v.len() {
+        let mut j = i;
+        while j > 0 {
+            let (Some(a), Some(b)) = (v.get(j - 1), v.get(j)) else {
+                break;
+            };
+            let (ka, kb) = (key(a), key(b));
+            // move b before a only when b's key is strictly larger (stability), or a's is NaN
+            let a_nan = ka.partial_cmp(&ka).is_none();
+            let b_nan = kb.partial_cmp(&kb).is_none();
+            if kb > ka || (a_nan && !b_nan) {
+                v.swap(j - 1, j);
+                j -= 1;
+            } else {
+                break;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::flow::NoMotion;
+
+    /// An analytic world of straight edges: G = c·cos Δθ·exp(−d²/2) for a line whose
+    /// centre lies within an edge's extent at distance d from it; the modified strength is
+    /// 1 where G ≥ c/2 and 0 elsewhere. No pixels: these tests are about the pool.
+    struct World {
+        edges: heapless::Vec<(Line, f32), 48>,
+    }
+
+    impl World {
+        fn new(edges: &[(Line, f32)]) -> Self {
+            let mut v = heapless::Vec::new();
+            for e in edges {
+                v.push(*e).unwrap();
+            }
+            Self { edges: v }
+        }
+        fn best(&self, l: &Line) -> (f32, f32) {
+            let (cx, cy) = l.centre();
+            let th = l.theta();
+            // points at 1/4 and 3/4 of the line: their distances pin position and angle
+            let q = [
+                (0.75 * l.x1 + 0.25 * l.x2, 0.75 * l.y1 + 0.25 * l.y2),
+                (0.25 * l.x1 + 0.75 * l.x2, 0.25 * l.y1 + 0.75 * l.y2),
+            ];
+            let mut best = (0.0f32, 0.0f32);
+            for (e, c) in self.edges.iter() {
+                let (ex, ey) = e.centre();
+                let p = e.params();
+                let (s, co) = math::sin_cos(p.theta);
+                let along = (cx - ex) * co + (cy - ey) * s;
+                if math::abs(along) > p.half_len {
+                    continue;
+                }
+                let mut d2 = 0.0;
+                for (x, y) in q {
+                    let d = -(x - ex) * s + (y - ey) * co;
+                    d2 += d * d;
+                }
+                // a line longer than the edge sees no edge beyond it
+                let half = 0.5 * l.length();
+                let cover = if half > p.half_len {
+                    p.half_len / half
+                } else {
+                    1.0
+                };
+                let g = c * cover * math::cos(th - p.theta) * math::exp(-0.25 * d2);
+                if g > best.0 {
+                    best = (g, *c);
+                }
+            }
+            best
+        }
+    }
+
+    impl EdgeScorer for World {
+        fn size(&self) -> (usize, usize) {
+            (340, 185)
+        }
+        fn strength(&self, line: &Line) -> f32 {
+            self.best(line).0
+        }
+        fn support(&self, line: &Line) -> f32 {
+            let (g, c) = self.best(line);
+            if c > 0.0 && g >= 0.5 * c {
+                1.0
+            } else {
+                0.0
+            }
+        }
+    }
+
+    fn still() -> Motion {
+        Motion {
+            map: Affine::IDENTITY,
+            valid: true,
+            reason: NoMotion::None,
+        }
+    }
+
+    fn det(l: Line, g: f32) -> Detection {
+        Detection {
+            line: l,
+            strength: g,
+        }
+    }
+
+    const EDGE: Line = Line::new(100.0, 80.0, 200.0, 80.0);
+
+    #[test]
+    fn detection_spawns_a_track_with_a_stable_id_and_growing_age() {
+        let w = World::new(&[(EDGE, 0.2)]);
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        let p = TrackParams::DEFAULT;
+        let c = pool.step(&w, &still(), &[det(EDGE, 0.2)], &p, 1, &mut out);
+        assert_eq!((c.spawned, out.len()), (1, 1));
+        let id = out[0].id;
+        assert_eq!(out[0].age, 0);
+        for k in 1..20 {
+            pool.step(&w, &still(), &[], &p, 1, &mut out);
+            assert_eq!(out.len(), 1);
+            assert_eq!((out[0].id, out[0].age), (id, k));
+            assert!(similarity(&out[0].line, &EDGE) < 1.0, "{:?}", out[0].line);
+        }
+    }
+
+    #[test]
+    fn detection_matching_a_track_does_not_spawn_a_second_one() {
+        let w = World::new(&[(EDGE, 0.2)]);
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        let p = TrackParams::DEFAULT;
+        let shifted = Line::new(102.0, 80.6, 198.0, 80.4);
+        pool.step(&w, &still(), &[det(EDGE, 0.2)], &p, 1, &mut out);
+        for _ in 0..10 {
+            let c = pool.step(&w, &still(), &[det(shifted, 0.2)], &p, 1, &mut out);
+            assert_eq!((c.spawned, c.matched), (0, 1));
+        }
+        assert_eq!(pool.len(), 1);
+    }
+
+    #[test]
+    fn unconfirmed_track_on_no_edge_is_removed_at_once() {
+        let w = World::new(&[]);
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        let c = pool.step(
+            &w,
+            &still(),
+            &[det(EDGE, 0.3)],
+            &TrackParams::DEFAULT,
+            1,
+            &mut out,
+        );
+        assert_eq!((c.spawned, c.removed, out.len(), pool.len()), (1, 1, 0, 0));
+    }
+
+    #[test]
+    fn confirmed_track_coasts_hidden_for_patience_frames_then_is_removed() {
+        let p = TrackParams::DEFAULT;
+        let present = World::new(&[(EDGE, 0.2)]);
+        let gone = World::new(&[]);
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        pool.step(&present, &still(), &[det(EDGE, 0.2)], &p, 1, &mut out);
+        for _ in 0..5 {
+            pool.step(&present, &still(), &[], &p, 1, &mut out);
+        }
+        let id = out[0].id;
+        for k in 0..p.patience {
+            let c = pool.step(&gone, &still(), &[], &p, 1, &mut out);
+            assert!(out.is_empty(), "a coasting track is not reported");
+            assert_eq!((pool.len(), c.removed), (1, 0), "frame {k} of the gap");
+        }
+        // the edge comes back on the last frame of patience: same id resumes
+        pool.step(&present, &still(), &[], &p, 1, &mut out);
+        assert_eq!(out.first().map(|t| t.id), Some(id));
+        for _ in 0..p.patience {
+            pool.step(&gone, &still(), &[], &p, 1, &mut out);
+        }
+        let c = pool.step(&gone, &still(), &[], &p, 1, &mut out);
+        assert_eq!((c.removed, pool.len()), (1, 0));
+    }
+
+    #[test]
+    fn duplicate_trackers_merge_into_the_stronger() {
+        let strong = Line::new(100.0, 80.0, 200.0, 80.0);
+        let weak = Line::new(100.0, 81.0, 200.0, 81.0);
+        let w = World::new(&[(strong, 0.3), (weak, 0.1)]);
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        let p = TrackParams::DEFAULT;
+        let c = pool.step(
+            &w,
+            &still(),
+            &[det(weak, 0.1), det(strong, 0.3)],
+            &p,
+            1,
+            &mut out,
+        );
+        assert_eq!((c.spawned, c.merged, out.len()), (2, 1, 1));
+        assert!(
+            out[0].strength > 0.2,
+            "the stronger one is kept: {:?}",
+            out[0]
+        );
+    }
+
+    #[test]
+    fn opposite_edges_of_a_bar_are_not_merged() {
+        let top = Line::new(100.0, 80.0, 200.0, 80.0);
+        let bottom = Line::new(200.0, 86.0, 100.0, 86.0);
+        let w = World::new(&[(top, 0.2), (bottom, 0.2)]);
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        let p = TrackParams::DEFAULT;
+        pool.step(
+            &w,
+            &still(),
+            &[det(top, 0.2), det(bottom, 0.2)],
+            &p,
+            1,
+            &mut out,
+        );
+        for _ in 0..30 {
+            pool.step(
+                &w,
+                &still(),
+                &[det(top, 0.2), det(bottom, 0.2)],
+                &p,
+                1,
+                &mut out,
+            );
+        }
+        assert_eq!(out.len(), 2);
+        let d = math::wrap_pi(out[0].line.theta() - out[1].line.theta());
+        assert!(math::abs(math::abs(d) - core::f32::consts::PI) < 0.2, "{d}");
+    }
+
+    fn grid_edges() -> heapless::Vec<(Line, f32), 48> {
+        let mut v = heapless::Vec::new();
+        for i in 0..40 {
+            let (x, y) = (20.0 + 40.0 * (i % 8) as f32, 15.0 + 35.0 * (i / 8) as f32);
+            v.push((Line::new(x, y, x + 30.0, y), 0.05 + 0.005 * i as f32))
+                .unwrap();
+        }
+        v
+    }
+
+    #[test]
+    fn full_pool_drops_extra_detections_counts_them_and_keeps_established_tracks() {
+        let edges = grid_edges();
+        let w = World::new(&edges);
+        let p = TrackParams::DEFAULT;
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        let dets: heapless::Vec<Detection, 64> = edges.iter().map(|(l, c)| det(*l, *c)).collect();
+        // first only the 32 weakest, then all 40
+        let c = pool.step(&w, &still(), &dets[..32], &p, 1, &mut out);
+        assert_eq!((c.spawned, c.pool_full, pool.len()), (32, 0, 32), "{c:?}");
+        let ids: heapless::Vec<u32, 32> = out.iter().map(|t| t.id).collect();
+        let c = pool.step(&w, &still(), &dets, &p, 1, &mut out);
+        assert_eq!((c.spawned, c.pool_full, c.matched), (0, 8, 32), "{c:?}");
+        assert_eq!(
+            out.iter().map(|t| t.id).collect::<heapless::Vec<u32, 32>>(),
+            ids
+        );
+    }
+
+    #[test]
+    fn output_does_not_depend_on_detection_order() {
+        let edges = grid_edges();
+        let w = World::new(&edges);
+        let p = TrackParams::DEFAULT;
+        let run = |rev: bool| {
+            let mut pool = TrackPool::new();
+            let mut out = Tracks::new();
+            let mut dets: heapless::Vec<Detection, 64> =
+                edges.iter().take(20).map(|(l, c)| det(*l, *c)).collect();
+            if rev {
+                dets.reverse();
+            }
+            for _ in 0..10 {
+                pool.step(&w, &still(), &dets, &p, 9, &mut out);
+            }
+            out
+        };
+        assert_eq!(run(false), run(true));
+    }
+
+    #[test]
+    fn track_follows_the_motion_without_detections_and_exits_the_frame() {
+        let p = TrackParams::DEFAULT;
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        let mut edge = EDGE;
+        let w = World::new(&[(edge, 0.2)]);
+        pool.step(&w, &still(), &[det(edge, 0.2)], &p, 1, &mut out);
+        let m = Motion {
+            map: Affine::translation(3.0, 1.0),
+            ..still()
+        };
+        let mut exited = 0;
+        for _ in 0..100 {
+            edge = m.map.apply_line(&edge);
+            let w = World::new(&[(edge, 0.2)]);
+            let c = pool.step(&w, &m, &[], &p, 1, &mut out);
+            exited += c.exited;
+            if let Some(t) = out.first() {
+                assert!(similarity(&t.line, &edge) < 1.5);
+            }
+        }
+        assert_eq!((exited, pool.len()), (1, 0));
+    }
+
+    #[test]
+    fn garbage_inputs_never_panic_and_outputs_stay_finite() {
+        let w = World::new(&[(EDGE, 0.2)]);
+        let p = TrackParams::DEFAULT;
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        let bad = [
+            det(Line::new(f32::NAN, 0.0, 1.0, 1.0), 0.5),
+            det(EDGE, f32::NAN),
+            det(Line::new(5.0, 5.0, 5.0, 5.0), 0.5),
+            det(Line::new(-1e30, 0.0, 1e30, 0.0), 0.5),
+            det(EDGE, 0.2),
+        ];
+        let motions = [
+            Motion {
+                map: Affine {
+                    a11: f32::NAN,
+                    ..Affine::IDENTITY
+                },
+                ..still()
+            },
+            Motion {
+                map: Affine {
+                    a11: 0.0,
+                    a22: 0.0,
+                    ..Affine::IDENTITY
+                },
+                ..still()
+            },
+            Motion {
+                map: Affine::translation(1e20, 0.0),
+                ..still()
+            },
+            still(),
+        ];
+        for k in 0..40 {
+            pool.step(&w, &motions[k % 4], &bad, &p, k as u64, &mut out);
+            for t in out.iter() {
+                assert!(t.line.is_finite() && t.strength.is_finite());
+            }
+        }
+    }
+
+    #[test]
+    fn every_field_round_trips_and_merge_above_match_is_refused() {
+        let mut p = TrackParams::DEFAULT;
+        assert!(p.validate().is_ok());
+        for f in TrackParams::FIELDS {
+            let v = p.get(f.name).unwrap();
+            p.set(f.name, v).unwrap();
+            assert_eq!(p.get(f.name), Some(v), "{}", f.name);
+        }
+        assert_eq!(p, TrackParams::DEFAULT);
+        p.set("merge_threshold", 5.0).unwrap();
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::Inconsistent {
+                field: "merge_threshold",
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn pool_is_m_slots_of_540_bytes_plus_the_next_id() {
+        // the formula in memory_budget.md; the same on 32- and 64-bit targets
+        assert_eq!(core::mem::size_of::<Option<Tracker>>(), 540);
+        assert_eq!(core::mem::size_of::<TrackPool>(), M_MAX * 540 + 4);
+    }
+
+    #[test]
+    fn insertion_sort_is_stable_and_descending() {
+        let mut v = [(1, 0.5f32), (2, 0.9), (3, 0.5), (4, f32::NAN), (5, 0.9)];
+        sort_by_key_desc(&mut v, |x| x.1);
+        let ids: [i32; 5] = v.map(|x| x.0);
+        assert_eq!(ids, [2, 5, 1, 3, 4]);
     }
 }

@@ -1,3 +1,211 @@
-//! Benchmark placeholder for `track` (filled by the issue that builds it).
+//! Tracking alone: `TrackPool::step` with 32 live trackers × 30 particles at 340x185, how
+//! its time grows with the number of trackers (it must be linear) and with resolution,
+//! against the baseline of the bare Gabor evaluations it makes (same process).
+//!
+//! `cargo bench -p snowline --bench track` (add `-- --quick` for a fast look). Figures
+//! are recorded in `docs/tracking.md`.
 
-fn main() {}
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::{BenchmarkId, Criterion};
+use snowline_core::detect::Detection;
+use snowline_core::flow::{Motion, NoMotion};
+use snowline_core::gabor::GaborParams;
+use snowline_core::geometry::Affine;
+use snowline_core::image::ImageView;
+use snowline_core::tracks::{GaborScorer, TrackParams, TrackPool, Tracks};
+
+const GP: GaborParams = GaborParams::DEFAULT;
+
+#[path = "support/scene.rs"]
+mod scene;
+
+const STILL: Motion = Motion {
+    map: Affine::IDENTITY,
+    valid: true,
+    reason: NoMotion::None,
+};
+
+/// A pool with one tracker per detection, after a few frames to settle.
+fn warmed(img: ImageView<'_, u8>, dets: &[Detection], p: &TrackParams) -> Box<TrackPool> {
+    let mut pool = Box::new(TrackPool::new());
+    let mut out = Tracks::new();
+    for _ in 0..5 {
+        pool.step(
+            &GaborScorer { img, params: GP },
+            &STILL,
+            dets,
+            p,
+            1,
+            &mut out,
+        );
+    }
+    pool
+}
+
+/// Median wall time of `f` over `runs` calls.
+fn median(runs: usize, mut f: impl FnMut()) -> Duration {
+    let mut t: Vec<Duration> = (0..runs)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed()
+        })
+        .collect();
+    t.sort();
+    t[runs / 2]
+}
+
+fn main() {
+    let p = TrackParams::DEFAULT;
+    let mut c = Criterion::default()
+        .configure_from_args()
+        .sample_size(30)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2));
+
+    // 32 trackers x 30 particles at 340x185, with and without matched detections
+    let (px, dets) = scene::bars(340, 185, 16);
+    let img = ImageView::new(&px, 340, 185).unwrap();
+    let mut pool = warmed(img, &dets, &p);
+    println!("live trackers at 340x185: {}", pool.len());
+    let mut out = Tracks::new();
+    let mut g = c.benchmark_group("track");
+    g.bench_function("step_32x30_matched", |b| {
+        b.iter(|| {
+            pool.step(
+                &GaborScorer { img, params: GP },
+                &STILL,
+                black_box(&dets),
+                &p,
+                1,
+                &mut out,
+            )
+        })
+    });
+    g.bench_function("step_32x30_coasting_detections_absent", |b| {
+        // no detections: alpha = 0 for every tracker; restore the pool each batch
+        b.iter_batched(
+            || warmed(img, &dets, &p),
+            |mut pl| {
+                pl.step(
+                    &GaborScorer { img, params: GP },
+                    &STILL,
+                    &[],
+                    &p,
+                    1,
+                    &mut out,
+                )
+            },
+            criterion::BatchSize::LargeInput,
+        )
+    });
+    // the baseline: the Gabor evaluations alone (30 particles + mean strength + modified)
+    g.bench_function("baseline_gabor_1024_strength_32_modified", |b| {
+        b.iter(|| {
+            let mut s = 0.0f32;
+            for d in dets.iter() {
+                for _ in 0..32 {
+                    s += snowline_core::gabor::strength(img, black_box(&d.line), &GP);
+                }
+                s += snowline_core::gabor::modified_strength(img, &d.line, &GP);
+            }
+            s
+        })
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("track_vs_trackers");
+    for n in [1usize, 2, 4, 8, 16, 32] {
+        let d = &dets[..n];
+        let mut pool = warmed(img, d, &p);
+        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter(|| pool.step(&GaborScorer { img, params: GP }, &STILL, d, &p, 1, &mut out))
+        });
+    }
+    g.finish();
+
+    let mut g = c.benchmark_group("track_vs_resolution");
+    for (w, h) in [(170usize, 92usize), (340, 185), (384, 288)] {
+        let (px, dets) = scene::bars(w, h, 16);
+        let img = ImageView::new(&px, w, h).unwrap();
+        let mut pool = warmed(img, &dets, &p);
+        g.bench_with_input(
+            BenchmarkId::from_parameter(format!("{w}x{h}")),
+            &w,
+            |b, _| {
+                b.iter(|| {
+                    pool.step(
+                        &GaborScorer { img, params: GP },
+                        &STILL,
+                        &dets,
+                        &p,
+                        1,
+                        &mut out,
+                    )
+                })
+            },
+        );
+    }
+    g.finish();
+
+    // Ratios in one process: time per tracker across pool sizes, and tracking over the
+    // bare Gabor baseline.
+    println!("\nratios (median of 300 runs each):");
+    let base = {
+        let mut pool = warmed(img, &dets[..1], &p);
+        median(300, || {
+            pool.step(
+                &GaborScorer { img, params: GP },
+                &STILL,
+                &dets[..1],
+                &p,
+                1,
+                &mut out,
+            );
+        })
+    };
+    for n in [1usize, 2, 4, 8, 16, 32] {
+        let d = &dets[..n];
+        let mut pool = warmed(img, d, &p);
+        let live = pool.len();
+        let t = median(300, || {
+            pool.step(&GaborScorer { img, params: GP }, &STILL, d, &p, 1, &mut out);
+        });
+        println!(
+            "  {n:>2} trackers ({live} live): {:>8.1} us, {:>6.2} us/tracker, {:>5.2}x the 1-tracker time",
+            t.as_secs_f64() * 1e6,
+            t.as_secs_f64() * 1e6 / n as f64,
+            t.as_secs_f64() / base.as_secs_f64()
+        );
+    }
+    let gabor = median(300, || {
+        let mut s = 0.0f32;
+        for d in dets.iter() {
+            for _ in 0..32 {
+                s += snowline_core::gabor::strength(img, black_box(&d.line), &GP);
+            }
+            s += snowline_core::gabor::modified_strength(img, &d.line, &GP);
+        }
+        black_box(s);
+    });
+    let mut pool = warmed(img, &dets, &p);
+    let t32 = median(300, || {
+        pool.step(
+            &GaborScorer { img, params: GP },
+            &STILL,
+            &dets,
+            &p,
+            1,
+            &mut out,
+        );
+    });
+    println!(
+        "  32x30 step {:.1} us; its Gabor evaluations alone {:.1} us ({:.0} % of the step)",
+        t32.as_secs_f64() * 1e6,
+        gabor.as_secs_f64() * 1e6,
+        100.0 * gabor.as_secs_f64() / t32.as_secs_f64()
+    );
+    c.final_summary();
+}
