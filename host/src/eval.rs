@@ -39,6 +39,9 @@
 //!   matched, then unmatched for one or more annotated frames, then matched again.
 //! - **mostly tracked / partially tracked / mostly lost**: truth edges matched in at
 //!   least 80% / between 20% and 80% / at most 20% of the annotated frames they appear in.
+//! - A truth edge split into several visible pieces on one frame (same `edge_id`) counts
+//!   once on that frame: covered if any piece is matched, by the first matched piece's
+//!   track.
 //! - **MOTA-like** = 1 − (FN + FP + IDSW) / truth (with IDSW = 0 for detections).
 //!
 //! # Cost
@@ -611,17 +614,27 @@ pub fn score_with(system: &SystemLines, truth: &Truth, tau: f32, assoc_tau: f32)
         for &(i, j) in &pairs {
             match_of[j] = Some(i);
         }
+        // one status per identity and frame (a truth edge may be split into pieces
+        // that share its id): matched if any piece is, to its first matched track
+        let mut status: BTreeMap<u64, Option<Option<u64>>> = BTreeMap::new();
         for (j, &id) in ids.iter().enumerate() {
+            let m = match_of[j].map(|i| sl[i].track_id);
+            let st = status.entry(id).or_insert(None);
+            if st.is_none() {
+                *st = m;
+            }
+        }
+        for (id, m) in status {
             let e = edges.entry(id).or_default();
             e.present += 1;
-            match match_of[j] {
-                Some(i) => {
+            match m {
+                Some(track_id) => {
                     e.matched += 1;
                     if !e.prev_matched {
                         e.runs += 1;
                     }
                     e.prev_matched = true;
-                    if let Some(tid) = sl[i].track_id {
+                    if let Some(tid) = track_id {
                         if e.last_id.is_some_and(|l| l != tid) {
                             e.switches += 1;
                         }
@@ -979,6 +992,26 @@ mod tests {
         assert_eq!(sc.track.partially_tracked, 0);
         assert_eq!(sc.track.mostly_tracked, 1); // 4 of 5 = 80%
         assert_eq!(sc.track.mota, Some(1.0 - (1.0 + 0.0 + 1.0) / 5.0));
+    }
+
+    #[test]
+    fn pieces_of_one_edge_count_once_per_frame() {
+        let t = truth(&[
+            (0, Some(h(10.0, 0.0, 40.0)), Some(3)),
+            (0, Some(h(10.0, 60.0, 100.0)), Some(3)),
+            (10, Some(h(10.0, 0.0, 40.0)), Some(3)),
+            (10, Some(h(10.0, 60.0, 100.0)), Some(3)),
+        ]);
+        // only the left piece is covered, by the same track on both frames
+        let s = sys(
+            LinesKind::Tracks,
+            &[(0, Some(1), h(10.0, 0.0, 40.0)), (10, Some(1), h(10.0, 0.0, 40.0))],
+        );
+        let sc = score(&s, &t, 3.0);
+        assert_eq!(sc.track.truth_edges, 1);
+        assert_eq!(sc.track.fragmentations, 0);
+        assert_eq!(sc.track.mostly_tracked, 1);
+        assert_eq!((sc.tp, sc.fn_), (2, 2));
     }
 
     #[test]

@@ -87,8 +87,10 @@ pub enum ScenarioName {
     /// Slow inspection of a frame structure, moderate snow: the thesis's good case.
     Inspection,
     /// The same with five times the snow, larger and brighter particles.
+    #[value(name = "heavy_snow")]
     HeavySnow,
     /// Fast pans, zooms and roll (motion blur): where the thesis failed most.
+    #[value(name = "fast_motion")]
     FastMotion,
     /// Low-contrast targets (a third of the contrast), slightly more noise.
     Faint,
