@@ -1005,7 +1005,10 @@ mod tests {
         // only the left piece is covered, by the same track on both frames
         let s = sys(
             LinesKind::Tracks,
-            &[(0, Some(1), h(10.0, 0.0, 40.0)), (10, Some(1), h(10.0, 0.0, 40.0))],
+            &[
+                (0, Some(1), h(10.0, 0.0, 40.0)),
+                (10, Some(1), h(10.0, 0.0, 40.0)),
+            ],
         );
         let sc = score(&s, &t, 3.0);
         assert_eq!(sc.track.truth_edges, 1);

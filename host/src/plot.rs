@@ -50,7 +50,12 @@ trait Painter {
         for k in (0..n).step_by(2) {
             let t0 = k as f64 / n as f64;
             let t1 = ((k + 1) as f64 / n as f64).min(1.0);
-            let p = |t: f64| ((a.0 + t * (b.0 - a.0)) as i32, (a.1 + t * (b.1 - a.1)) as i32);
+            let p = |t: f64| {
+                (
+                    (a.0 + t * (b.0 - a.0)) as i32,
+                    (a.1 + t * (b.1 - a.1)) as i32,
+                )
+            };
             self.line(&[p(t0), p(t1)], c, 1);
         }
     }
@@ -72,10 +77,9 @@ fn rgb(c: Rgb) -> RGBColor {
 
 impl<DB: DrawingBackend> Painter for Area<'_, DB> {
     fn line(&mut self, pts: &[(i32, i32)], c: Rgb, width: u32) {
-        let _ = self.area.draw(&PathElement::new(
-            pts.to_vec(),
-            rgb(c).stroke_width(width),
-        ));
+        let _ = self
+            .area
+            .draw(&PathElement::new(pts.to_vec(), rgb(c).stroke_width(width)));
     }
     fn circle(&mut self, p: (i32, i32), r: i32, col: Rgb, filled: bool) {
         let style = if filled {
@@ -121,7 +125,11 @@ impl<DB: DrawingBackend> Painter for Area<'_, DB> {
         };
         for (k, c) in s.chars().enumerate() {
             let code = c as u32;
-            let idx = if (32..=126).contains(&code) { code - 32 } else { '?' as u32 - 32 } as usize;
+            let idx = if (32..=126).contains(&code) {
+                code - 32
+            } else {
+                '?' as u32 - 32
+            } as usize;
             let cell = font::CELL_W * font::CELL_H;
             let Some(g) = font::GLYPHS.get(idx * cell..(idx + 1) * cell) else {
                 continue;
@@ -150,12 +158,7 @@ impl<DB: DrawingBackend> Painter for Area<'_, DB> {
 }
 
 /// Draws with `f` onto a `w`×`h` image written to `path` (`.png` or `.svg`).
-fn render(
-    path: &Path,
-    w: u32,
-    h: u32,
-    f: &dyn Fn(&mut dyn Painter),
-) -> Result<(), String> {
+fn render(path: &Path, w: u32, h: u32, f: &dyn Fn(&mut dyn Painter)) -> Result<(), String> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -215,7 +218,8 @@ fn fmt_tick(v: f64, step: f64) -> String {
     let dec = if step >= 1.0 {
         0
     } else {
-        (-step.log10().floor()) as usize + usize::from((step / 10f64.powf(step.log10().floor()) - 2.5).abs() < 1e-9)
+        (-step.log10().floor()) as usize
+            + usize::from((step / 10f64.powf(step.log10().floor()) - 2.5).abs() < 1e-9)
     };
     format!("{v:.dec$}")
 }
@@ -255,7 +259,13 @@ impl Panel {
             let (x, _) = self.px(t, self.yr.0);
             d.line(&[(x, self.y0), (x, self.y1)], grid, 1);
             d.line(&[(x, self.y1), (x, self.y1 + 4)], ink, 1);
-            d.text((x, self.y1 + 13), &fmt_tick(t, xs), ink, Align::Centre, false);
+            d.text(
+                (x, self.y1 + 13),
+                &fmt_tick(t, xs),
+                ink,
+                Align::Centre,
+                false,
+            );
         }
         for &t in &yt {
             let (_, y) = self.px(self.xr.0, t);
@@ -264,9 +274,27 @@ impl Panel {
             d.text((self.x0 - 7, y), &fmt_tick(t, ys), ink, Align::Right, false);
         }
         d.rect((self.x0, self.y0), (self.x1, self.y1), ink, false);
-        d.text(((self.x0 + self.x1) / 2, self.y1 + 30), xlabel, ink, Align::Centre, false);
-        d.text((self.x0 - 48, (self.y0 + self.y1) / 2), ylabel, ink, Align::Centre, true);
-        d.text(((self.x0 + self.x1) / 2, self.y0 - 12), title, ink, Align::Centre, false);
+        d.text(
+            ((self.x0 + self.x1) / 2, self.y1 + 30),
+            xlabel,
+            ink,
+            Align::Centre,
+            false,
+        );
+        d.text(
+            (self.x0 - 48, (self.y0 + self.y1) / 2),
+            ylabel,
+            ink,
+            Align::Centre,
+            true,
+        );
+        d.text(
+            ((self.x0 + self.x1) / 2, self.y0 - 12),
+            title,
+            ink,
+            Align::Centre,
+            false,
+        );
     }
 }
 
@@ -332,7 +360,12 @@ pub fn performance_curve(path: &Path, title: &str, curves: &[Curve]) -> Result<(
             xr: (0.0, hi),
             yr: (0.0, hi),
         };
-        p.axes(d, "false positives / truth edges", "false negatives / truth edges", title);
+        p.axes(
+            d,
+            "false positives / truth edges",
+            "false negatives / truth edges",
+            title,
+        );
         d.dashed(p.pxf(0.0, 0.0), p.pxf(hi, hi), (120, 120, 120));
         let mut items = Vec::new();
         for (ci, c) in curves.iter().enumerate() {
@@ -343,10 +376,18 @@ pub fn performance_curve(path: &Path, title: &str, curves: &[Curve]) -> Result<(
             }
             for (q, &pp) in c.points.iter().zip(&pts) {
                 if q.fp_ci > 0.0 {
-                    d.line(&[p.px(q.fp - q.fp_ci, q.fn_), p.px(q.fp + q.fp_ci, q.fn_)], col, 1);
+                    d.line(
+                        &[p.px(q.fp - q.fp_ci, q.fn_), p.px(q.fp + q.fp_ci, q.fn_)],
+                        col,
+                        1,
+                    );
                 }
                 if q.fn_ci > 0.0 {
-                    d.line(&[p.px(q.fp, q.fn_ - q.fn_ci), p.px(q.fp, q.fn_ + q.fn_ci)], col, 1);
+                    d.line(
+                        &[p.px(q.fp, q.fn_ - q.fn_ci), p.px(q.fp, q.fn_ + q.fn_ci)],
+                        col,
+                        1,
+                    );
                 }
                 d.circle(pp, 4, col, true);
                 d.text((pp.0 + 7, pp.1 - 9), &q.label, col, Align::Left, false);
@@ -384,10 +425,7 @@ pub fn errors_over_time(
         * 1.1;
     let (w, h) = (760u32, 620u32);
     render(path, w, h, &|d| {
-        let panels = [
-            ("false positives", 0usize),
-            ("false negatives", 1usize),
-        ];
+        let panels = [("false positives", 0usize), ("false negatives", 1usize)];
         for (k, (ylabel, which)) in panels.iter().enumerate() {
             let top = 34 + k as i32 * 290;
             let p = Panel {
@@ -414,7 +452,12 @@ pub fn errors_over_time(
                 let col = PALETTE[si % PALETTE.len()];
                 let pts: Vec<(i32, i32)> = fs
                     .iter()
-                    .map(|f| p.px(f.frame as f64, if *which == 0 { f.fp } else { f.fn_ } as f64))
+                    .map(|f| {
+                        p.px(
+                            f.frame as f64,
+                            if *which == 0 { f.fp } else { f.fn_ } as f64,
+                        )
+                    })
                     .collect();
                 if pts.len() > 1 {
                     d.line(&pts, col, 1);
@@ -436,7 +479,10 @@ mod tests {
 
     #[test]
     fn ticks_are_round_and_cover_the_range() {
-        assert_eq!(ticks(0.0, 1.0, 5), vec![0.0, 0.2, 0.4, 0.6000000000000001, 0.8, 1.0]);
+        assert_eq!(
+            ticks(0.0, 1.0, 5),
+            vec![0.0, 0.2, 0.4, 0.6000000000000001, 0.8, 1.0]
+        );
         let t = ticks(0.0, 0.33, 6);
         assert_eq!(t.first(), Some(&0.0));
         assert!(t.last().unwrap() <= &0.33 && t.len() >= 4);
@@ -470,14 +516,26 @@ mod tests {
         let c = Curve {
             name: "tracker".into(),
             points: vec![
-                CurvePoint { label: "0.01".into(), fp: 0.4, fn_: 0.1, fp_ci: 0.02, fn_ci: 0.01 },
-                CurvePoint { label: "0.03".into(), fp: 0.1, fn_: 0.3, fp_ci: 0.0, fn_ci: 0.0 },
+                CurvePoint {
+                    label: "0.01".into(),
+                    fp: 0.4,
+                    fn_: 0.1,
+                    fp_ci: 0.02,
+                    fn_ci: 0.01,
+                },
+                CurvePoint {
+                    label: "0.03".into(),
+                    fp: 0.1,
+                    fn_: 0.3,
+                    fp_ci: 0.0,
+                    fn_ci: 0.0,
+                },
             ],
             equal_error: Some(0.2),
         };
         for ext in ["png", "svg"] {
             let p = dir.join(format!("curve.{ext}"));
-            performance_curve(&p, "gamma_detect", &[c.clone()]).unwrap();
+            performance_curve(&p, "gamma_detect", std::slice::from_ref(&c)).unwrap();
             let q = dir.join(format!("time.{ext}"));
             errors_over_time(&q, "errors", &[("tracker", &frames())]).unwrap();
             assert!(std::fs::metadata(&p).unwrap().len() > 1000);
@@ -497,7 +555,10 @@ mod tests {
         let cell = font::CELL_W * font::CELL_H;
         for c in '0'..='9' {
             let i = c as usize - 32;
-            let ink: u32 = font::GLYPHS[i * cell..(i + 1) * cell].iter().map(|&a| a as u32).sum();
+            let ink: u32 = font::GLYPHS[i * cell..(i + 1) * cell]
+                .iter()
+                .map(|&a| a as u32)
+                .sum();
             assert!(ink > 1000, "glyph {c} is blank");
         }
         let space: u32 = font::GLYPHS[..cell].iter().map(|&a| a as u32).sum();

@@ -143,21 +143,18 @@ pub fn equal_error(curve: &[(f64, f64, f64)]) -> Option<EqualError> {
             });
         }
     }
-    curve
-        .last()
-        .filter(|l| l.1 == l.2)
-        .map(|l| EqualError {
-            value: l.0,
-            rate: l.1,
-        })
+    curve.last().filter(|l| l.1 == l.2).map(|l| EqualError {
+        value: l.0,
+        rate: l.1,
+    })
 }
 
 /// Two-sided 97.5% quantile of Student's t with `df` degrees of freedom.
 fn t975(df: usize) -> f64 {
     const T: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
-        2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
-        2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
     ];
     match df {
         0 => f64::NAN,
@@ -290,7 +287,13 @@ pub fn sweep(
             let sc: Vec<&Score> = jobs
                 .iter()
                 .filter(|j| j.value == v)
-                .map(|j| if sys == "detector" { &j.detector } else { &j.tracker })
+                .map(|j| {
+                    if sys == "detector" {
+                        &j.detector
+                    } else {
+                        &j.tracker
+                    }
+                })
                 .collect();
             let col = |f: fn(&Score) -> Option<f64>| -> Vec<f64> {
                 sc.iter().map(|s| nz(f(s))).collect()
@@ -415,7 +418,13 @@ pub fn mean_per_frame(r: &SweepResult, value: f64, system: &str) -> Vec<FrameSco
         .jobs
         .iter()
         .filter(|j| j.value == value)
-        .map(|j| if system == "detector" { &j.detector } else { &j.tracker })
+        .map(|j| {
+            if system == "detector" {
+                &j.detector
+            } else {
+                &j.tracker
+            }
+        })
         .collect();
     let Some(first) = runs.first() else {
         return Vec::new();
@@ -486,8 +495,10 @@ pub fn write_outputs(r: &SweepResult, dir: &Path, time_values: &[f64]) -> Result
             )
         })
         .collect();
-    let refs: Vec<(&str, &[FrameScore])> =
-        series.iter().map(|(n, s)| (n.as_str(), s.as_slice())).collect();
+    let refs: Vec<(&str, &[FrameScore])> = series
+        .iter()
+        .map(|(n, s)| (n.as_str(), s.as_slice()))
+        .collect();
     for ext in ["png", "svg"] {
         plot::performance_curve(&dir.join(format!("curve.{ext}")), &r.param, &curves)?;
         plot::errors_over_time(
@@ -510,14 +521,12 @@ pub fn read_frames(path: &Path) -> Result<Frames, String> {
             .map_err(|e| format!("{}: {e}", path.display()))?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
-                p.extension()
-                    .and_then(|x| x.to_str())
-                    .is_some_and(|x| {
-                        matches!(
-                            x.to_ascii_lowercase().as_str(),
-                            "png" | "jpg" | "jpeg" | "pgm" | "tif" | "tiff" | "bmp"
-                        )
-                    })
+                p.extension().and_then(|x| x.to_str()).is_some_and(|x| {
+                    matches!(
+                        x.to_ascii_lowercase().as_str(),
+                        "png" | "jpg" | "jpeg" | "pgm" | "tif" | "tiff" | "bmp"
+                    )
+                })
             })
             .collect();
         names.sort();
@@ -764,7 +773,7 @@ mod tests {
 
     #[test]
     fn y4m_mono_and_420_are_read() {
-        let mut d = b"YUV4MPEG2 W4 H2 F30:1 C mono\n".to_vec();
+        let mut d = b"YUV4MPEG2 W4 H2 F30:1 Cmono\n".to_vec();
         for k in 0..3u8 {
             d.extend_from_slice(b"FRAME\n");
             d.extend_from_slice(&[k; 8]);
@@ -776,7 +785,7 @@ mod tests {
         d.extend_from_slice(&[7; 8 + 4]);
         let f = parse_y4m(&d).unwrap();
         assert_eq!(f.frames, vec![vec![7; 8]]);
-        assert!(parse_y4m(b"YUV4MPEG2 W4 H2 C mono\nFRAME\n\x01").is_err());
+        assert!(parse_y4m(b"YUV4MPEG2 W4 H2 Cmono\nFRAME\n\x01").is_err());
         assert!(parse_y4m(b"P5\n").is_err());
     }
 
@@ -814,7 +823,12 @@ mod tests {
         assert_eq!(r.curve.len(), 4);
         assert!(r.curve.iter().all(|c| c.seeds == 2));
         // the detector is deterministic: both seeds score the same
-        let d: Vec<u64> = r.jobs.iter().filter(|j| j.value == 0.02).map(|j| j.detector.tp).collect();
+        let d: Vec<u64> = r
+            .jobs
+            .iter()
+            .filter(|j| j.value == 0.02)
+            .map(|j| j.detector.tp)
+            .collect();
         assert_eq!(d[0], d[1]);
         assert!(curve_csv(&r).lines().count() == 5);
         assert!(sweep(&input, "nosuch", &[1.0], &[0]).is_err());

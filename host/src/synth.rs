@@ -1276,7 +1276,7 @@ fn motion_extent(m: &Map, w: f64, h: f64) -> f64 {
 
 /// The Y4M stream header for mono frames.
 pub fn y4m_header(w: usize, h: usize) -> String {
-    format!("YUV4MPEG2 W{w} H{h} F30:1 Ip A1:1 C mono\n")
+    format!("YUV4MPEG2 W{w} H{h} F30:1 Ip A1:1 Cmono\n")
 }
 
 /// `truth.csv` text: `frame,x1,y1,x2,y2,edge_id`, an empty row for a frame without
@@ -1738,7 +1738,7 @@ mod tests {
     fn y4m_header_says_mono() {
         assert_eq!(
             y4m_header(340, 185),
-            "YUV4MPEG2 W340 H185 F30:1 Ip A1:1 C mono\n"
+            "YUV4MPEG2 W340 H185 F30:1 Ip A1:1 Cmono\n"
         );
     }
 
