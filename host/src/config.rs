@@ -303,7 +303,11 @@ mod tests {
         for (section, fields) in Params::SECTIONS {
             assert!(t.contains(&format!("[{section}]")), "{section}");
             for f in *fields {
-                assert!(t.contains(&format!("\n{} = ", f.name)), "{section}.{}", f.name);
+                assert!(
+                    t.contains(&format!("\n{} = ", f.name)),
+                    "{section}.{}",
+                    f.name
+                );
                 assert!(t.contains(f.doc), "{}", f.doc);
             }
         }

@@ -102,8 +102,7 @@ pub fn main(args: DemoArgs) -> CliResult {
          overlay: {}\n",
         s.frames,
         frames.display(),
-        s.input_size
-            .map_or("?".into(), |[w, h]| format!("{w}x{h}")),
+        s.input_size.map_or("?".into(), |[w, h]| format!("{w}x{h}")),
         s.background_frames,
         args.out.display(),
         s.rows.tracks,

@@ -365,11 +365,7 @@ impl fmt::Display for InputError {
                 message,
             } => {
                 let msg = message.trim();
-                let msg = if msg.is_empty() {
-                    "(no message)"
-                } else {
-                    msg
-                };
+                let msg = if msg.is_empty() { "(no message)" } else { msg };
                 if *frames == 0 {
                     write!(f, "ffmpeg could not read {input} ({status}): {msg}")
                 } else {
@@ -731,13 +727,17 @@ impl<R: BufRead + Send> FrameSource for Y4mReader<R> {
         if !complete {
             return Err(self.err(
                 at + line.len() as u64,
-                format!("frame {} header ends before its newline (truncated)", self.frame),
+                format!(
+                    "frame {} header ends before its newline (truncated)",
+                    self.frame
+                ),
             ));
         }
         self.offset += line.len() as u64 + 1;
         let ylen = h.width * h.height;
         let mut data = vec![0u8; ylen];
-        let got = read_full(&mut self.r, &mut data).map_err(|e| self.err(self.offset, e.to_string()))?;
+        let got =
+            read_full(&mut self.r, &mut data).map_err(|e| self.err(self.offset, e.to_string()))?;
         let rest = (h.frame_bytes() - ylen) as u64;
         let skipped = if got == ylen {
             io::copy(&mut (&mut self.r).take(rest), &mut io::sink())
@@ -1197,7 +1197,10 @@ mod tests {
 
     #[test]
     fn y4m_420_keeps_the_y_plane_and_skips_chroma() {
-        let f0: Vec<u8> = (0..4 * 3).map(|i| i as u8).chain([200; 2 * 2 * 2]).collect();
+        let f0: Vec<u8> = (0..4 * 3)
+            .map(|i| i as u8)
+            .chain([200; 2 * 2 * 2])
+            .collect();
         let f1: Vec<u8> = (0..4 * 3).map(|i| 50 + i as u8).chain([9; 8]).collect();
         let v = read_all(&y4m("YUV4MPEG2 W4 H3 F25:1 Ip A1:1 C420jpeg\n", &[f0, f1])).unwrap();
         assert_eq!(v.len(), 2);
@@ -1208,7 +1211,11 @@ mod tests {
 
     #[test]
     fn y4m_mono_and_default_chroma_sizes() {
-        let v = read_all(&y4m("YUV4MPEG2 W2 H2 Cmono XYSCSS=MONO\n", &[vec![1, 2, 3, 4]])).unwrap();
+        let v = read_all(&y4m(
+            "YUV4MPEG2 W2 H2 Cmono XYSCSS=MONO\n",
+            &[vec![1, 2, 3, 4]],
+        ))
+        .unwrap();
         assert_eq!(v[0].data, vec![1, 2, 3, 4]);
         // no C tag: 4:2:0
         let v = read_all(&y4m("YUV4MPEG2 W2 H2\n", &[vec![1, 2, 3, 4, 5, 6]])).unwrap();
@@ -1221,7 +1228,10 @@ mod tests {
         b.truncate(b.len() - 5);
         let e = read_all(&b).unwrap_err();
         // header 22 bytes, frame 0 = 6 + 16, frame 1 header 6, 11 pixel bytes present
-        let InputError::Y4m { offset, message, .. } = &e else {
+        let InputError::Y4m {
+            offset, message, ..
+        } = &e
+        else {
             panic!("{e}")
         };
         assert_eq!(*offset, 22 + 22 + 6 + 11);

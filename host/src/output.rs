@@ -18,8 +18,7 @@ use serde::{Deserialize, Serialize};
 use snowline_core::ingest::IngestParams;
 use snowline_core::pipeline::Counters;
 use snowline_core::report::{
-    write_detections, write_motion, write_tracks, DETECTIONS_HEADER, MOTION_HEADER,
-    TRACKS_HEADER,
+    write_detections, write_motion, write_tracks, DETECTIONS_HEADER, MOTION_HEADER, TRACKS_HEADER,
 };
 use snowline_core::Output;
 
@@ -237,7 +236,10 @@ mod tests {
         o.write_frame(&out, &IngestParams::DEFAULT).unwrap();
         drop(o);
         let d = std::fs::read_to_string(dir.path().join(DETECTIONS_CSV)).unwrap();
-        assert_eq!(d, format!("{DETECTIONS_HEADER}\n3,1.00,2.00,3.00,4.00,0.2500\n"));
+        assert_eq!(
+            d,
+            format!("{DETECTIONS_HEADER}\n3,1.00,2.00,3.00,4.00,0.2500\n")
+        );
         let m = std::fs::read_to_string(dir.path().join(MOTION_CSV)).unwrap();
         assert_eq!(m.lines().count(), 2);
         assert!(m.ends_with(",0\n"));

@@ -123,7 +123,9 @@ pub fn render(frame: &DecodedFrame, marks: &Marks) -> RgbImage {
     let (w, h) = (frame.width as u32, frame.height as u32);
     let mut img = match frame.pixels {
         Pixels::Rgb => RgbImage::from_raw(w, h, frame.data.clone()),
-        Pixels::Gray => RgbImage::from_raw(w, h, frame.data.iter().flat_map(|&g| [g, g, g]).collect()),
+        Pixels::Gray => {
+            RgbImage::from_raw(w, h, frame.data.iter().flat_map(|&g| [g, g, g]).collect())
+        }
     }
     .unwrap_or_else(|| RgbImage::new(w, h));
     for d in &marks.detections {
@@ -137,7 +139,13 @@ pub fn render(frame: &DecodedFrame, marks: &Marks) -> RgbImage {
         let c = TRACK_COLOURS[(*id % 8) as usize];
         let (cx, cy) = ((l.x1 + l.x2) as f64 * 0.5, (l.y1 + l.y2) as f64 * 0.5);
         if cx.is_finite() && cy.is_finite() {
-            draw_number(&mut img, *id, cx.round() as i64 + 3, cy.round() as i64 + 3, c);
+            draw_number(
+                &mut img,
+                *id,
+                cx.round() as i64 + 3,
+                cy.round() as i64 + 3,
+                c,
+            );
         }
     }
     img
@@ -146,13 +154,11 @@ pub fn render(frame: &DecodedFrame, marks: &Marks) -> RgbImage {
 /// Whether an overlay path names a video file (encoded with ffmpeg) rather than a
 /// directory of PNGs.
 pub fn is_video_path(p: &Path) -> bool {
-    p.extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| {
-            ["mp4", "mkv", "mov", "avi", "webm", "m4v"]
-                .iter()
-                .any(|x| x.eq_ignore_ascii_case(e))
-        })
+    p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+        ["mp4", "mkv", "mov", "avi", "webm", "m4v"]
+            .iter()
+            .any(|x| x.eq_ignore_ascii_case(e))
+    })
 }
 
 enum Sink {
@@ -214,7 +220,12 @@ fn spawn_encoder(path: &Path, w: u32, h: u32, fps: u32) -> Result<(Child, ChildS
         .args(["-s", &format!("{w}x{h}"), "-framerate", &fps.to_string()])
         .args(["-i", "-"])
         // yuv420p (what players expect) needs even sides
-        .args(["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-pix_fmt", "yuv420p"])
+        .args([
+            "-vf",
+            "pad=ceil(iw/2)*2:ceil(ih/2)*2",
+            "-pix_fmt",
+            "yuv420p",
+        ])
         .arg(path)
         .stdin(Stdio::piped())
         .stdout(Stdio::null())

@@ -120,10 +120,8 @@ pub fn main(args: ReplayArgs) -> CliResult {
             let nanos = std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0, |d| d.subsec_nanos());
-            let t = std::env::temp_dir().join(format!(
-                "snowline-replay-{}-{nanos}",
-                std::process::id()
-            ));
+            let t = std::env::temp_dir()
+                .join(format!("snowline-replay-{}-{nanos}", std::process::id()));
             (t, true)
         }
     };
@@ -207,7 +205,10 @@ fn judge(
     let mut also = Vec::new();
     for name in [DETECTIONS_CSV, MOTION_CSV] {
         let same = read(&dir.join(name))? == read(&out.join(name))?;
-        also.push(format!("{name} {}", if same { "identical" } else { "DIFFERS" }));
+        also.push(format!(
+            "{name} {}",
+            if same { "identical" } else { "DIFFERS" }
+        ));
     }
     Ok((
         0,

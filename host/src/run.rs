@@ -122,11 +122,8 @@ pub fn stop_flag() -> Arc<AtomicBool> {
         for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
             // order matters: the conditional exit sees the flag as it was before this
             // signal, so only a second signal exits
-            let _ = signal_hook::flag::register_conditional_shutdown(
-                sig,
-                EXIT_INTERRUPTED,
-                f.clone(),
-            );
+            let _ =
+                signal_hook::flag::register_conditional_shutdown(sig, EXIT_INTERRUPTED, f.clone());
             let _ = signal_hook::flag::register(sig, f.clone());
         }
         f
@@ -237,7 +234,9 @@ pub fn fit_advice(w: usize, h: usize, ingest: &IngestParams) -> String {
             ..*ingest
         };
         if let Some((a, b)) = fits(&p) {
-            tips.push(format!("--deinterlace (-> {a}x{b}, for interlaced SD video)"));
+            tips.push(format!(
+                "--deinterlace (-> {a}x{b}, for interlaced SD video)"
+            ));
         }
     }
     let deint_alone = tips.len() == 1;
@@ -267,7 +266,11 @@ pub fn fit_advice(w: usize, h: usize, ingest: &IngestParams) -> String {
         }
     }
     let n = ingest.downscale.max(1) as usize;
-    let (sx, sy) = if ingest.deinterlace { (2 * n, 2 * n) } else { (n, n) };
+    let (sx, sy) = if ingest.deinterlace {
+        (2 * n, 2 * n)
+    } else {
+        (n, n)
+    };
     let (cw, ch) = (w.min(mw * sx), h.min(mh * sy));
     let crop = IngestParams {
         crop: Rect {
@@ -292,7 +295,13 @@ pub fn fit_advice(w: usize, h: usize, ingest: &IngestParams) -> String {
     s
 }
 
-fn ingest_message(what: &str, w: usize, h: usize, e: &IngestError, ingest: &IngestParams) -> String {
+fn ingest_message(
+    what: &str,
+    w: usize,
+    h: usize,
+    e: &IngestError,
+    ingest: &IngestParams,
+) -> String {
     match e {
         IngestError::FrameTooLarge { width, height, .. } => format!(
             "{what} is {w}x{h} (working frame {width}x{height}); {}",
@@ -306,7 +315,13 @@ fn ingest_message(what: &str, w: usize, h: usize, e: &IngestError, ingest: &Inge
     }
 }
 
-fn pipeline_message(what: &str, w: usize, h: usize, e: &PipelineError, ingest: &IngestParams) -> String {
+fn pipeline_message(
+    what: &str,
+    w: usize,
+    h: usize,
+    e: &PipelineError,
+    ingest: &IngestParams,
+) -> String {
     match e {
         PipelineError::Ingest(i) => ingest_message(what, w, h, i, ingest),
         other => format!("{what}: {other}"),
@@ -423,7 +438,8 @@ fn make_bar(progress: Progress, len: Option<u64>) -> Option<indicatif::ProgressB
 pub fn run_job(job: &Job, stop: &AtomicBool) -> Result<Outcome, CliError> {
     std::fs::create_dir_all(&job.out)
         .map_err(|e| CliError(format!("cannot create {}: {e}", job.out.display())))?;
-    let write_err = |e: std::io::Error| CliError(format!("cannot write in {}: {e}", job.out.display()));
+    let write_err =
+        |e: std::io::Error| CliError(format!("cannot write in {}: {e}", job.out.display()));
     let mut csv = CsvOutputs::create(&job.out).map_err(write_err)?;
     let p = job.params;
     let mut summary = Summary {
@@ -465,7 +481,11 @@ pub fn run_job(job: &Job, stop: &AtomicBool) -> Result<Outcome, CliError> {
 
     let mut pipe = crate::state::boxed(Preset::new);
     if let Err(e) = pipe.set_params(p) {
-        return finish(summary, Status::Failed, Some(format!("invalid configuration: {e}")));
+        return finish(
+            summary,
+            Status::Failed,
+            Some(format!("invalid configuration: {e}")),
+        );
     }
 
     // 1. background
@@ -495,9 +515,12 @@ pub fn run_job(job: &Job, stop: &AtomicBool) -> Result<Outcome, CliError> {
         },
         None => None,
     };
-    let bar = make_bar(job.progress, job.frame_limit.or(job.input.frame_count_hint()).map(|n| {
-        job.frame_limit.map_or(n, |l| l.min(n))
-    }));
+    let bar = make_bar(
+        job.progress,
+        job.frame_limit
+            .or(job.input.frame_count_hint())
+            .map(|n| job.frame_limit.map_or(n, |l| l.min(n))),
+    );
     let mut hash = FrameHash::new();
     let mut first: Option<(usize, usize)> = None;
     let (mut t_core, mut t_out) = (Duration::ZERO, Duration::ZERO);
@@ -533,9 +556,17 @@ pub fn run_job(job: &Job, stop: &AtomicBool) -> Result<Outcome, CliError> {
         let (w, h) = (f.width, f.height);
         match first {
             None => {
-                match p.ingest.output_size(w, h, Preset::MAX_WIDTH, Preset::MAX_HEIGHT) {
+                match p
+                    .ingest
+                    .output_size(w, h, Preset::MAX_WIDTH, Preset::MAX_HEIGHT)
+                {
                     Ok((a, b)) => summary.working_size = Some([a, b]),
-                    Err(e) => break (Status::Failed, Some(ingest_message(&what(0), w, h, &e, &p.ingest))),
+                    Err(e) => {
+                        break (
+                            Status::Failed,
+                            Some(ingest_message(&what(0), w, h, &e, &p.ingest)),
+                        )
+                    }
                 }
                 if let Some(b) = &bg {
                     if b.size != (w, h) {
@@ -572,7 +603,12 @@ pub fn run_job(job: &Job, stop: &AtomicBool) -> Result<Outcome, CliError> {
         let t = Instant::now();
         let out = match pipe.step(&f.frame()) {
             Ok(o) => o,
-            Err(e) => break (Status::Failed, Some(pipeline_message(&what(frames), w, h, &e, &p.ingest))),
+            Err(e) => {
+                break (
+                    Status::Failed,
+                    Some(pipeline_message(&what(frames), w, h, &e, &p.ingest)),
+                )
+            }
         };
         t_core += t.elapsed();
         let t = Instant::now();
@@ -588,7 +624,12 @@ pub fn run_job(job: &Job, stop: &AtomicBool) -> Result<Outcome, CliError> {
                 tracks: out
                     .tracks
                     .iter()
-                    .map(|t| (t.id, snowline_core::report::line_to_input(&t.line, &p.ingest)))
+                    .map(|t| {
+                        (
+                            t.id,
+                            snowline_core::report::line_to_input(&t.line, &p.ingest),
+                        )
+                    })
                     .collect(),
                 detections: out
                     .detections
@@ -599,7 +640,10 @@ pub fn run_job(job: &Job, stop: &AtomicBool) -> Result<Outcome, CliError> {
             if !ov.push(frames, f, marks) {
                 // the writer stopped: its error comes out of finish()
                 if let Some(ov) = overlay.take() {
-                    let m = ov.finish().err().unwrap_or_else(|| "overlay writer stopped".into());
+                    let m = ov
+                        .finish()
+                        .err()
+                        .unwrap_or_else(|| "overlay writer stopped".into());
                     break (Status::Failed, Some(m));
                 }
             }
@@ -619,7 +663,17 @@ pub fn run_job(job: &Job, stop: &AtomicBool) -> Result<Outcome, CliError> {
         }
         if last_summary.elapsed() >= Duration::from_secs(1) {
             last_summary = Instant::now();
-            fill(&mut summary, frames, &hash, &pipe, &csv, t0.elapsed(), t_core, t_out, dec.busy());
+            fill(
+                &mut summary,
+                frames,
+                &hash,
+                &pipe,
+                &csv,
+                t0.elapsed(),
+                t_core,
+                t_out,
+                dec.busy(),
+            );
             // best effort while running; the final write reports errors
             let _ = summary.write(&job.out);
         }
@@ -638,7 +692,17 @@ pub fn run_job(job: &Job, stop: &AtomicBool) -> Result<Outcome, CliError> {
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    fill(&mut summary, frames, &hash, &pipe, &csv, wall, t_core, t_out, dec.busy());
+    fill(
+        &mut summary,
+        frames,
+        &hash,
+        &pipe,
+        &csv,
+        wall,
+        t_core,
+        t_out,
+        dec.busy(),
+    );
     // An input that ended because ffmpeg was hit by the same Ctrl-C is an interrupt.
     if status == Status::Completed && stop.load(Ordering::Relaxed) {
         status = Status::Interrupted;
@@ -705,7 +769,12 @@ pub fn params_from(args: &RunArgs) -> Result<Params, CliError> {
         config::set_field(p, section, field, v).map_err(|e| CliError(format!("{name}: {e}")))
     };
     if let Some(c) = args.crop {
-        for (f, v) in [("crop_x", c.x), ("crop_y", c.y), ("crop_w", c.w), ("crop_h", c.h)] {
+        for (f, v) in [
+            ("crop_x", c.x),
+            ("crop_y", c.y),
+            ("crop_w", c.w),
+            ("crop_h", c.h),
+        ] {
             flag(&mut p, "ingest", f, v as f64, "--crop")?;
         }
     }
@@ -791,7 +860,7 @@ pub fn stream_timeout(arg: Option<f64>, spec: &InputSpec) -> Result<Option<Durat
         Some(s) if !(s.is_finite() && s >= 0.0) => Err(CliError(format!(
             "--stream-timeout {s}: give a number of seconds >= 0"
         ))),
-        Some(s) if s == 0.0 => Ok(None),
+        Some(0.0) => Ok(None),
         Some(s) => Ok(Some(Duration::from_secs_f64(s))),
         None if spec.kind.is_stream() => {
             Ok(Some(Duration::from_secs_f64(DEFAULT_STREAM_TIMEOUT_S)))
@@ -833,7 +902,9 @@ pub fn main(args: RunArgs) -> CliResult {
             let out = args.out.join(name);
             let overlay = args.overlay.as_ref().map(|o| {
                 if crate::overlay::is_video_path(o) {
-                    let ext = o.extension().map_or("mp4".into(), |e| e.to_string_lossy().into_owned());
+                    let ext = o
+                        .extension()
+                        .map_or("mp4".into(), |e| e.to_string_lossy().into_owned());
                     out.join(format!("overlay.{ext}"))
                 } else {
                     o.join(name)
@@ -883,7 +954,9 @@ pub fn main(args: RunArgs) -> CliResult {
                             j.out.display(),
                             o.summary.frames,
                             o.status.reason(),
-                            o.message.as_ref().map_or(String::new(), |m| format!(": {m}"))
+                            o.message
+                                .as_ref()
+                                .map_or(String::new(), |m| format!(": {m}"))
                         ),
                         Err(e) => eprintln!("snowline: {}: {}", j.input.text, e.0),
                     }
@@ -931,10 +1004,17 @@ mod tests {
         assert!(a.contains("--crop 168,96,384,288"), "{a}");
         // every suggestion really fits
         let p = IngestParams {
-            crop: Rect { x: 168, y: 96, w: 384, h: 288 },
+            crop: Rect {
+                x: 168,
+                y: 96,
+                w: 384,
+                h: 288,
+            },
             ..IngestParams::DEFAULT
         };
-        assert!(p.output_size(720, 480, Preset::MAX_WIDTH, Preset::MAX_HEIGHT).is_ok());
+        assert!(p
+            .output_size(720, 480, Preset::MAX_WIDTH, Preset::MAX_HEIGHT)
+            .is_ok());
     }
 
     #[test]
@@ -948,7 +1028,12 @@ mod tests {
     fn crop_parser_wants_four_numbers() {
         assert_eq!(
             parse_crop("1, 2,3,4"),
-            Ok(Rect { x: 1, y: 2, w: 3, h: 4 })
+            Ok(Rect {
+                x: 1,
+                y: 2,
+                w: 3,
+                h: 4
+            })
         );
         assert!(parse_crop("1,2,3").is_err());
         assert!(parse_crop("1,2,0,4").is_err());
@@ -958,9 +1043,18 @@ mod tests {
     #[test]
     fn batch_names_are_unique() {
         let specs = vec![
-            InputSpec { text: "a/clip.mp4".into(), kind: InputKind::FfmpegFile },
-            InputSpec { text: "b/clip.y4m".into(), kind: InputKind::Y4mFile },
-            InputSpec { text: "frames".into(), kind: InputKind::ImageDir },
+            InputSpec {
+                text: "a/clip.mp4".into(),
+                kind: InputKind::FfmpegFile,
+            },
+            InputSpec {
+                text: "b/clip.y4m".into(),
+                kind: InputKind::Y4mFile,
+            },
+            InputSpec {
+                text: "frames".into(),
+                kind: InputKind::ImageDir,
+            },
         ];
         assert_eq!(clip_names(&specs), vec!["clip", "clip-2", "frames"]);
     }
