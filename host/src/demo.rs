@@ -55,12 +55,27 @@ fn find_clip(given: Option<&Path>) -> Result<PathBuf, CliError> {
         })
 }
 
-/// Scores `tracks.csv` against `truth.csv` with the evaluation of `snowline eval`, as one
-/// JSON line (SPEC §5).
-pub fn score(truth: &Path, tracks: &Path) -> Result<String, String> {
-    // The scoring of `snowline eval` is being built; until it lands the demo says so.
-    let _ = (truth, tracks);
-    Err("`snowline eval` is not built yet".into())
+/// Scores a `tracks.csv` or `detections.csv` against `truth.csv` with the protocol of
+/// `snowline eval` (SPEC §5; τ scaled to the frame width): a one-line human summary and
+/// the JSON object `snowline eval` prints.
+pub fn score(truth: &Path, lines: &Path, width: u32) -> Result<(String, String), String> {
+    let t = crate::eval::read_truth(truth).map_err(|e| e.to_string())?;
+    let s = crate::eval::read_lines(lines).map_err(|e| e.to_string())?;
+    let sc = crate::eval::score(&s, &t, crate::eval::tau_for_width(width));
+    let pct = |x: Option<f64>| x.map_or("n/a".to_string(), |v| format!("{:.1}%", 100.0 * v));
+    let f = |x: Option<f64>| x.map_or("n/a".to_string(), |v| format!("{v:.3}"));
+    let human = format!(
+        "FN {} FP {} of {} truth lines (F1 {}, precision {}, recall {}; tau {:.2} px)",
+        pct(sc.fn_rate),
+        pct(sc.fp_rate),
+        sc.truth,
+        f(sc.f1),
+        f(sc.precision),
+        f(sc.recall),
+        sc.tau
+    );
+    let json = serde_json::to_string(&sc).map_err(|e| e.to_string())?;
+    Ok((human, json))
 }
 
 /// Runs `snowline demo`.
@@ -110,9 +125,18 @@ pub fn main(args: DemoArgs) -> CliResult {
         overlay.display()
     );
     if truth.is_file() {
-        match score(&truth, &args.out.join(crate::output::TRACKS_CSV)) {
-            Ok(j) => text.push_str(&format!("score against {}: {j}\n", truth.display())),
-            Err(e) => text.push_str(&format!("score: not available ({e})\n")),
+        let width = s.input_size.map_or(340, |[w, _]| w as u32);
+        for (what, file) in [
+            ("tracks", crate::output::TRACKS_CSV),
+            ("detections", crate::output::DETECTIONS_CSV),
+        ] {
+            match score(&truth, &args.out.join(file), width) {
+                Ok((human, json)) => text.push_str(&format!(
+                    "score of the {what} against {}: {human}\n  {json}\n",
+                    truth.display()
+                )),
+                Err(e) => text.push_str(&format!("score of the {what}: not available ({e})\n")),
+            }
         }
     } else {
         text.push_str(&format!("score: no truth file at {}\n", truth.display()));

@@ -57,6 +57,12 @@ fn config_without_an_action_says_what_to_do() {
 #[test]
 fn demo_runs_a_clip_and_says_where_everything_went() {
     let fx = Fixture::new(12);
+    // the bar's top and bottom edges on the annotated frames 0 and 10
+    std::fs::write(
+        fx.path("truth.csv"),
+        "frame,x1,y1,x2,y2\n0,8,23.5,55,23.5\n0,55,35.5,8,35.5\n10,18,23.5,65,23.5\n10,65,35.5,18,35.5\n",
+    )
+    .unwrap();
     let out = fx.path("demo-out");
     let o = snowline()
         .args([
@@ -74,7 +80,8 @@ fn demo_runs_a_clip_and_says_where_everything_went() {
     assert!(stdout.contains("12 frames"), "{stdout}");
     assert!(stdout.contains(out.to_str().unwrap()), "{stdout}");
     assert!(stdout.contains("overlay"), "{stdout}");
-    assert!(stdout.contains("score"), "{stdout}");
+    assert!(stdout.contains("of 4 truth lines"), "{stdout}");
+    assert!(stdout.contains("\"fp_rate\""), "{stdout}");
     check_outputs(&out, 12, 96.0, 72.0);
     assert_eq!(summary(&out)["background_frames"], 6);
 }
