@@ -1,8 +1,8 @@
 //! The core on a bare-metal Cortex-M7, bit-identical to the host (issue 8).
 //!
 //! Builds the firmware in `tests/cortex-m7/` (`thumbv7em-none-eabihf`, cortex-m-rt,
-//! semihosting), writes a deterministic synthetic 340x185 clip and background clip to a
-//! temporary directory, runs the firmware on them under
+//! semihosting), writes a synthetic 340x185 clip and background clip (`snowline
+//! synth`'s inspection scenario) to a temporary directory, runs the firmware on them under
 //! `qemu-system-arm -M mps2-an500 -icount shift=0`, runs the same core code on the host
 //! on the same frames, configuration and seed, and requires `tracks.csv`,
 //! `detections.csv` and `motion.csv` to be identical bytes. It also checks the
@@ -21,6 +21,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use snowline::synth::{self, ScenarioName, SynthParams};
 use snowline_core::ingest::Frame;
 use snowline_core::{report, Compact};
 
@@ -28,119 +29,33 @@ const W: usize = 340;
 const H: usize = 185;
 const CLIP_FRAMES: usize = 40;
 const BG_FRAMES: usize = 10;
+/// Seed of the pipeline's random streams.
 const SEED: u64 = 7;
+/// Seed of the synthetic clip.
+const CLIP_SEED: u64 = 8;
 /// The firmware times the detector's steps on every this many frames.
 const PROFILE_EVERY: usize = 10;
 const TARGET: &str = "thumbv7em-none-eabihf";
 const MIB: u64 = 1 << 20;
 
 // ---------------------------------------------------------------------------------
-// A deterministic synthetic clip: a lit, vignetted tank; a bright horizontal bar, a
-// dark vertical post and a diagonal cable, all drifting with the camera; marine snow
-// at fresh random places every frame; a little sensor noise. Only integer and basic
-// IEEE arithmetic, so the bytes are the same on every host.
+// The clip: `snowline synth`'s inspection scenario (a frame structure, marine snow,
+// fish, slow camera drift, pans, zoom and roll), rendered in memory and written as
+// `.y4m` here.
 // ---------------------------------------------------------------------------------
 
-/// xorshift64*: a tiny deterministic generator for the clip's snow and noise.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
-}
-
-fn beam(x: f64, y: f64) -> f64 {
-    let dx = (x - 170.0) / 120.0;
-    let dy = (y - 40.0) / 110.0;
-    18.0 + 70.0 / (1.0 + dx * dx + dy * dy)
-}
-
-/// Scene brightness added at (x, y) in scene coordinates (camera offset removed).
-fn targets(x: f64, y: f64) -> f64 {
-    let mut v = 0.0;
-    // bar: a bright horizontal beam of a frame, 14 px tall
-    if (40.0..=290.0).contains(&x) && (70.0..=84.0).contains(&y) {
-        v += 90.0;
-    }
-    // post: darker than the water around it
-    if (250.0..=262.0).contains(&x) && (20.0..=175.0).contains(&y) {
-        v -= 12.0;
-    }
-    // cable from (20, 170) to (320, 30), 4 px thick
-    let (ax, ay, bx, by) = (20.0, 170.0, 320.0, 30.0);
-    let (ux, uy) = (bx - ax, by - ay);
-    let len2 = ux * ux + uy * uy;
-    let t = ((x - ax) * ux + (y - ay) * uy) / len2;
-    if (0.0..=1.0).contains(&t) {
-        let cross = (x - ax) * uy - (y - ay) * ux;
-        if cross * cross <= 4.0 * len2 {
-            v += 45.0;
-        }
-    }
-    v
-}
-
-/// One frame: camera offset (`ox`, `oy`), snow and noise from `rng`.
-fn render(ox: f64, oy: f64, with_targets: bool, snow: usize, rng: &mut Rng) -> Vec<u8> {
-    let mut img = vec![0f64; W * H];
-    for y in 0..H {
-        for x in 0..W {
-            let mut v = beam(x as f64, y as f64);
-            if with_targets {
-                // 2x2 supersampling of the moving scene gives soft, sub-pixel edges
-                let mut s = 0.0;
-                for (sx, sy) in [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)] {
-                    s += targets(x as f64 + sx - ox, y as f64 + sy - oy);
-                }
-                v += s / 4.0;
-            }
-            img[y * W + x] = v;
-        }
-    }
-    for _ in 0..snow {
-        let cx = rng.below(W as u64) as i64;
-        let cy = rng.below(H as u64) as i64;
-        let r = 1 + rng.below(3) as i64;
-        let b = 60.0 + rng.below(120) as f64;
-        for dy in -r..=r {
-            for dx in -r..=r {
-                let (x, y) = (cx + dx, cy + dy);
-                if dx * dx + dy * dy <= r * r
-                    && (0..W as i64).contains(&x)
-                    && (0..H as i64).contains(&y)
-                {
-                    img[y as usize * W + x as usize] += b;
-                }
-            }
-        }
-    }
-    img.iter()
-        .map(|&v| {
-            let n = rng.below(7) as f64 - 3.0;
-            (v + n).clamp(0.0, 255.0) as u8
-        })
-        .collect()
-}
-
 fn synthetic_clip() -> (Vec<Vec<u8>>, Vec<Vec<u8>>) {
-    let mut rng = Rng(0x5EED_C0DE_0000_0008);
-    let clip = (0..CLIP_FRAMES)
-        .map(|k| {
-            let k = k as f64;
-            render(0.7 * k, 0.25 * k, true, 40, &mut rng)
-        })
-        .collect();
-    let bg = (0..BG_FRAMES)
-        .map(|_| render(0.0, 0.0, false, 0, &mut rng))
-        .collect();
-    (clip, bg)
+    let t0 = Instant::now();
+    let p = SynthParams {
+        frames: CLIP_FRAMES,
+        background_frames: BG_FRAMES,
+        seed: CLIP_SEED,
+        ..SynthParams::scenario(ScenarioName::Inspection)
+    };
+    let clip = synth::generate(&p).expect("synthesise the clip");
+    assert_eq!((clip.width, clip.height), (W, H));
+    eprintln!("clip synthesised in {:.1} s", t0.elapsed().as_secs_f64());
+    (clip.frames, clip.background)
 }
 
 fn write_y4m(path: &Path, frames: &[Vec<u8>]) {
@@ -454,6 +369,9 @@ fn group(n: u64) -> String {
 fn check_budget(measured: &[(&str, u64, f64)]) {
     let doc = budget_rows();
     let mut wrong = Vec::new();
+    for &(name, value, _) in measured {
+        eprintln!("measured: | {name} | ... | {} |", group(value));
+    }
     for &(name, value, tolerance) in measured {
         let ok = doc.iter().find(|(n, _)| n == name).is_some_and(|&(_, d)| {
             let (lo, hi) = (d as f64 * (1.0 - tolerance), d as f64 * (1.0 + tolerance));
