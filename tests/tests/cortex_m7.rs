@@ -512,6 +512,11 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
     // memory: statics and the measured stack fit the 1 MiB the linker was given
     let state = report_value(&stdout, "state_bytes");
     let stack = report_value(&stdout, "stack_bytes");
+    let step_stack = report_value(&stdout, "stack_step_bytes");
+    assert!(
+        stack < report_value(&stdout, "stack_capacity_bytes"),
+        "the stack used all the RAM above the statics: it may have overflowed into them"
+    );
     assert!(fp.bss >= state, "the pipeline state is in .bss, not .data");
     assert!(
         fp.data < 1024,
@@ -526,13 +531,19 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
     check_budget(&[
         ("pipeline state (size_of on the target)", state, 0.0),
         ("static RAM (.data + .bss)", fp.static_ram(), 0.0),
+        ("stack needed by `step`", step_stack, 0.25),
+        ("stack high-water mark", stack, 0.25),
+        ("RAM used of 1,048,576", fp.static_ram() + stack, 0.01),
         (
-            "external RAM (frame buffer, profile scratch)",
+            "core's need: state + stack of `step`",
+            state + step_stack,
+            0.01,
+        ),
+        (
+            "external RAM (frame buffer, I/O buffers, profile scratch)",
             fp.extram,
             0.0,
         ),
-        ("stack high-water mark", stack, 0.25),
-        ("RAM used of 1,048,576", fp.static_ram() + stack, 0.01),
         ("flash: .text", fp.text, 0.15),
         ("flash: .rodata", fp.rodata, 0.15),
         (

@@ -59,6 +59,16 @@ struct Args<'a> {
     profile_every: u64,
 }
 
+/// Stack bytes below the caller of `timed_step`: each stage's deepest point, and the
+/// rest of `step` after the last stage.
+#[derive(Default, Clone, Copy)]
+struct StageStack {
+    stage: [usize; 4],
+    rest: usize,
+    /// Stack in use (from its top) when `timed_step` was called.
+    base_used: usize,
+}
+
 /// Instructions of one frame: the four stages, the rest of `step`, and the total.
 #[derive(Default, Clone, Copy)]
 struct Split {
@@ -72,6 +82,14 @@ struct Split {
 #[link_section = ".extram.frame"]
 #[allow(unsafe_code)]
 static mut FRAME: MaybeUninit<[u8; FRAME_BYTES]> = MaybeUninit::uninit();
+
+/// I/O buffers of the clip readers and output files, in external RAM so that the
+/// firmware's own needs stay out of the 1 MiB (`IO_CHUNK` bytes each).
+#[link_section = ".extram.io"]
+#[allow(unsafe_code)]
+static mut IO: MaybeUninit<[u8; IO_CHUNKS * IO_CHUNK]> = MaybeUninit::uninit();
+const IO_CHUNK: usize = 1024;
+const IO_CHUNKS: usize = 8;
 
 /// Scratch of the detector profile ([`profile`]), in external RAM: not pipeline state.
 #[link_section = ".extram.profile_words"]
@@ -110,12 +128,15 @@ fn main() -> ! {
     let frame_buf: &'static mut [u8; FRAME_BYTES] = frame_cell.write([0; FRAME_BYTES]);
     #[allow(unsafe_code, clippy::deref_addrof)]
     // SAFETY: as for `FRAME`: named only here, in code that runs once.
-    let (prof_words, prof_bytes) = unsafe {
+    let (prof_words, prof_bytes, io) = unsafe {
         (
             (*(&raw mut PROFILE_WORDS)).write([0; SCR]),
             (*(&raw mut PROFILE_BYTES)).write([0; PIX]),
+            (*(&raw mut IO)).write([0; IO_CHUNKS * IO_CHUNK]),
         )
     };
+    let mut io = io.chunks_exact_mut(IO_CHUNK);
+    let mut io_buf = move || io.next().unwrap_or_else(|| fail("out of I/O buffers"));
 
     let argv = match semihosting::experimental::env::args::<512>() {
         Ok(a) => a,
@@ -143,7 +164,7 @@ fn main() -> ! {
     }
 
     if let Some(bg) = args.background {
-        let mut bg = Y4m::open(&Path::new(bg)).unwrap_or_else(|e| fail(e));
+        let mut bg = Y4m::open(&Path::new(bg), io_buf()).unwrap_or_else(|e| fail(e));
         let mut n = 0u32;
         while let Some(f) = bg.next_frame(frame_buf).unwrap_or_else(|e| fail(e)) {
             if pipe.learn_background(&f).is_err() {
@@ -154,15 +175,15 @@ fn main() -> ! {
         println!("background_frames={}", n);
     }
 
-    let mut clip = Y4m::open(&Path::new(args.clip)).unwrap_or_else(|e| fail(e));
+    let mut clip = Y4m::open(&Path::new(args.clip), io_buf()).unwrap_or_else(|e| fail(e));
     println!("clip={}x{}", clip.width(), clip.height());
     let dir = args.out_dir;
-    let mut tracks = FileOut::create(&Path::join(dir, "tracks.csv"));
-    let mut dets = FileOut::create(&Path::join(dir, "detections.csv"));
-    let mut motion = FileOut::create(&Path::join(dir, "motion.csv"));
-    let mut instr = FileOut::create(&Path::join(dir, "instructions.csv"));
-    let mut steps =
-        (args.profile_every > 0).then(|| FileOut::create(&Path::join(dir, "detect_steps.csv")));
+    let mut tracks = FileOut::create(&Path::join(dir, "tracks.csv"), io_buf());
+    let mut dets = FileOut::create(&Path::join(dir, "detections.csv"), io_buf());
+    let mut motion = FileOut::create(&Path::join(dir, "motion.csv"), io_buf());
+    let mut instr = FileOut::create(&Path::join(dir, "instructions.csv"), io_buf());
+    let mut steps = (args.profile_every > 0)
+        .then(|| FileOut::create(&Path::join(dir, "detect_steps.csv"), io_buf()));
     tracks.line(report::TRACKS_HEADER);
     dets.line(report::DETECTIONS_HEADER);
     motion.line(report::MOTION_HEADER);
@@ -171,8 +192,8 @@ fn main() -> ! {
         f.line("frame,canny,hough,gabor,segments,detect_stage");
     }
 
-    let setup_hwm = setup_stack.high_water();
-    let frame_stack = stack::Probe::paint();
+    let mut stack_used = setup_stack.high_water().used;
+    let mut step_stack = StageStack::default();
     let ingest = pipe.params().ingest;
     let mut frames = 0u64;
     let mut sum = Split::default();
@@ -181,7 +202,14 @@ fn main() -> ! {
         let Some(f) = clip.next_frame(frame_buf).unwrap_or_else(|e| fail(e)) else {
             break;
         };
-        let (out, split) = timed_step(pipe, &clock, &f);
+        let (out, split, st) = timed_step(pipe, &clock, &f, stack::sp());
+        for (m, x) in step_stack.stage.iter_mut().zip(st.stage) {
+            *m = (*m).max(x);
+        }
+        step_stack.rest = step_stack.rest.max(st.rest);
+        step_stack.base_used = step_stack.base_used.max(st.base_used);
+        // what the firmware needs around `step` (report writing, profile)
+        let rest = stack::Probe::paint();
         let Some(out) = out else {
             fail("frame refused by the pipeline")
         };
@@ -220,6 +248,7 @@ fn main() -> ! {
         sum.total += split.total;
         max_total = max_total.max(split.total);
         frames += 1;
+        stack_used = stack_used.max(rest.high_water().used);
     }
     tracks.finish();
     dets.finish();
@@ -240,10 +269,24 @@ fn main() -> ! {
     println!("track_per_frame_mean={}", per(sum.stage[3]));
     println!("other_per_frame_mean={}", per(sum.other));
     println!("state_bytes={}", core::mem::size_of::<Compact>());
-    let hwm = frame_stack.high_water();
-    println!("stack_bytes={}", hwm.used.max(setup_hwm.used));
-    println!("stack_frame_loop_bytes={}", hwm.below_paint);
-    println!("stack_capacity_bytes={}", hwm.capacity);
+    let deepest = step_stack
+        .stage
+        .iter()
+        .fold(step_stack.rest, |a, &b| a.max(b));
+    // the deepest point of `step` is also the deepest of the whole stack when it
+    // happens inside it: add `timed_step`'s base depth
+    stack_used = stack_used.max(deepest + step_stack.base_used);
+    println!("stack_bytes={}", stack_used);
+    println!("stack_step_bytes={}", deepest);
+    println!(
+        "stack_stage_bytes=preprocess:{},motion:{},detect:{},track:{},rest:{}",
+        step_stack.stage[0],
+        step_stack.stage[1],
+        step_stack.stage[2],
+        step_stack.stage[3],
+        step_stack.rest
+    );
+    println!("stack_capacity_bytes={}", setup_stack.high_water().capacity);
     let t = pipe.totals();
     println!(
         "counters=no_motion:{},candidates:{},dropped:{},spawned:{},removed:{},merged:{},pool_full:{}",
@@ -259,13 +302,28 @@ fn main() -> ! {
     semihosting::process::exit(0)
 }
 
-/// One `step_probed`, with the instructions spent in each stage.
+/// One `step_probed`, with the instructions spent in each stage and the stack each
+/// stage needed below `base`, the caller's stack pointer (so this function's own
+/// frame, into which the compiler inlines much of `step`, counts too).
+///
+/// The probe repaints the stack after each stage, so each stage's deepest point is
+/// found; the painting and the stack scans run between two clock readings that the
+/// instruction counts leave out.
+#[inline(never)]
 fn timed_step<'p>(
     pipe: &'p mut Compact,
     clock: &Clock,
     frame: &Frame<'_>,
-) -> (Option<&'p snowline_core::Output>, Split) {
+    base: usize,
+) -> (Option<&'p snowline_core::Output>, Split, StageStack) {
     let mut split = Split::default();
+    let mut stack = StageStack {
+        base_used: stack::top().saturating_sub(base),
+        ..StageStack::default()
+    };
+    let depth = |h: stack::HighWater| base.saturating_sub(h.lowest);
+    let mut probe = stack::Probe::paint();
+    let mut excluded = 0;
     let start = clock.now();
     let mut last = start;
     let out = pipe.step_probed(frame, |s| {
@@ -280,12 +338,18 @@ fn timed_step<'p>(
         if let Some(x) = split.stage.get_mut(i) {
             *x += clock.instructions(last, now);
         }
-        last = now;
+        if let Some(x) = stack.stage.get_mut(i) {
+            *x = (*x).max(depth(probe.high_water()));
+        }
+        probe = stack::Probe::paint();
+        last = clock.now();
+        excluded += clock.instructions(now, last);
     });
     let end = clock.now();
-    split.total = clock.instructions(start, end);
+    stack.rest = depth(probe.high_water());
+    split.total = clock.instructions(start, end).saturating_sub(excluded);
     split.other = split.total.saturating_sub(split.stage.iter().sum());
-    (out.ok(), split)
+    (out.ok(), split, stack)
 }
 
 fn parse_args<'a>(words: &[&'a str], pipe: &mut Compact) -> Args<'a> {

@@ -38,24 +38,21 @@ impl Path {
     }
 }
 
-/// A host file written through a 512-byte buffer (one semihosting call per flush).
+/// A host file written through a buffer (one semihosting call per flush).
 pub struct FileOut {
     file: File,
-    buf: [u8; 512],
+    buf: &'static mut [u8],
     len: usize,
 }
 
 impl FileOut {
-    /// Creates (truncates) `path`; the program fails if it cannot.
-    pub fn create(path: &Path) -> Self {
+    /// Creates (truncates) `path`, buffered in `buf` (not empty); the program fails
+    /// if it cannot.
+    pub fn create(path: &Path, buf: &'static mut [u8]) -> Self {
         let Ok(file) = File::create(path.cstr()) else {
             crate::fail("cannot create an output file")
         };
-        Self {
-            file,
-            buf: [0; 512],
-            len: 0,
-        }
+        Self { file, buf, len: 0 }
     }
 
     /// Writes `s` and a newline.

@@ -18,19 +18,27 @@ extern "C" {
 pub struct Probe {
     bottom: *mut u32,
     top: usize,
-    /// The stack pointer when painted.
-    sp: usize,
 }
 
 /// What [`Probe::high_water`] found.
 pub struct HighWater {
     /// Bytes of stack used, counted from its top (all frames, `main`'s included).
     pub used: usize,
-    /// Bytes used below the stack pointer at painting time: what the calls made since
-    /// then needed on top of the frames already live.
-    pub below_paint: usize,
     /// Bytes between the top of RAM and the end of the statics.
     pub capacity: usize,
+    /// Address of the deepest word touched.
+    pub lowest: usize,
+}
+
+/// The top of the stack (the end of RAM).
+pub fn top() -> usize {
+    (&raw const _stack_start) as usize
+}
+
+/// The current stack pointer.
+#[inline(always)]
+pub fn sp() -> usize {
+    cortex_m::register::msp::read() as usize
 }
 
 impl Probe {
@@ -39,8 +47,8 @@ impl Probe {
     #[allow(unsafe_code)]
     pub fn paint() -> Self {
         let bottom = (&raw const _stack_end).cast_mut();
-        let top = (&raw const _stack_start) as usize;
-        let sp = cortex_m::register::msp::read() as usize;
+        let top = top();
+        let sp = sp();
         let end = sp.saturating_sub(4 * MARGIN_WORDS);
         let mut p = bottom;
         while (p as usize) < end {
@@ -50,7 +58,7 @@ impl Probe {
             unsafe { p.write_volatile(PATTERN) };
             p = p.wrapping_add(1);
         }
-        Self { bottom, top, sp }
+        Self { bottom, top }
     }
 
     /// The deepest the stack reached since [`paint`](Self::paint).
@@ -69,7 +77,7 @@ impl Probe {
         }
         HighWater {
             used: self.top - p as usize,
-            below_paint: self.sp.saturating_sub(p as usize),
+            lowest: p as usize,
             capacity: self.top - self.bottom as usize,
         }
     }

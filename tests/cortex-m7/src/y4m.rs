@@ -14,21 +14,21 @@ pub struct Y4m {
     height: usize,
     /// Bytes of one frame, every plane.
     frame_bytes: usize,
-    buf: [u8; 1024],
+    buf: &'static mut [u8],
     pos: usize,
     len: usize,
 }
 
 impl Y4m {
-    /// Opens `path` and reads its stream header.
-    pub fn open(path: &Path) -> Result<Self, &'static str> {
+    /// Opens `path`, buffered in `buf`, and reads its stream header.
+    pub fn open(path: &Path, buf: &'static mut [u8]) -> Result<Self, &'static str> {
         let file = File::open(path.cstr()).map_err(|_| "cannot open a clip")?;
         let mut y = Self {
             file,
             width: 0,
             height: 0,
             frame_bytes: 0,
-            buf: [0; 1024],
+            buf,
             pos: 0,
             len: 0,
         };
@@ -100,10 +100,7 @@ impl Y4m {
 
     fn fill(&mut self) -> Result<bool, &'static str> {
         self.pos = 0;
-        self.len = self
-            .file
-            .read(&mut self.buf)
-            .map_err(|_| "cannot read a clip")?;
+        self.len = self.file.read(self.buf).map_err(|_| "cannot read a clip")?;
         Ok(self.len > 0)
     }
 
