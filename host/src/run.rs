@@ -423,12 +423,17 @@ fn make_bar(progress: Progress, len: Option<u64>) -> Option<indicatif::ProgressB
         None => indicatif::ProgressBar::new_spinner(),
     };
     let style = if len.is_some() {
-        "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} frames {per_sec} ETA {eta}"
+        "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} frames {fps} ETA {eta}"
     } else {
-        "{spinner} [{elapsed_precise}] {pos} frames {per_sec}"
+        "{spinner} [{elapsed_precise}] {pos} frames {fps}"
     };
     if let Ok(s) = indicatif::ProgressStyle::with_template(style) {
-        bar.set_style(s);
+        bar.set_style(s.with_key(
+            "fps",
+            |st: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                let _ = write!(w, "{:.1} frames/s", st.per_sec());
+            },
+        ));
     }
     Some(bar)
 }
