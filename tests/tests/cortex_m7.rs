@@ -5,7 +5,8 @@
 //! synth`'s inspection scenario) to a temporary directory, runs the firmware on them under
 //! `qemu-system-arm -M mps2-an500 -icount shift=0`, runs the same core code on the host
 //! on the same frames, configuration and seed, and requires `tracks.csv`,
-//! `detections.csv` and `motion.csv` to be identical bytes. It also checks the
+//! `detections.csv` and `motion.csv` to be identical bytes, and identical again to what
+//! `snowline run` writes for the same files. It also checks the
 //! firmware's instruction counter against its calibration loop, reads static RAM and
 //! flash from the ELF's section headers and checks them against the Cortex-M7 rows of
 //! `memory_budget.md`, and requires statics plus the measured stack to fit in 1 MiB.
@@ -21,6 +22,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use clap::Parser as _;
 use snowline::synth::{self, ScenarioName, SynthParams};
 use snowline_core::ingest::Frame;
 use snowline_core::{report, Compact};
@@ -99,6 +101,24 @@ fn host_run(clip: &[Vec<u8>], bg: &[Vec<u8>], seed: u64) -> Csv {
         report::write_motion(&mut csv.motion, out, &ingest).unwrap();
     }
     csv
+}
+
+/// `snowline run CLIP --background BG --out DIR --seed S --quiet`, in this process.
+fn snowline_run(clip: &Path, bg: &Path, out: &Path, seed: u64) {
+    let args = [
+        "snowline".to_string(),
+        "run".into(),
+        clip.display().to_string(),
+        "--background".into(),
+        bg.display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
+        "--seed".into(),
+        seed.to_string(),
+        "--quiet".into(),
+    ];
+    let cli = snowline::cli::Cli::try_parse_from(&args).expect("snowline run arguments");
+    assert_eq!(snowline::cli::main_with(cli), 0, "snowline run {args:?}");
 }
 
 // ---------------------------------------------------------------------------------
@@ -464,6 +484,21 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
         host.motion.lines().count() == CLIP_FRAMES + 1,
         "one motion row per frame"
     );
+
+    // and `snowline run` (the host binary's code, its own preset and input reader) on
+    // the same files
+    let run_dir = dir.join("snowline-run");
+    snowline_run(&clip_path, &bg_path, &run_dir, SEED);
+    for name in ["tracks.csv", "detections.csv", "motion.csv"] {
+        let fw = std::fs::read_to_string(out_dir.join(name)).unwrap();
+        let run = std::fs::read_to_string(run_dir.join(name)).expect("snowline run output");
+        assert!(
+            fw == run,
+            "{name} differs between the Cortex-M7 and `snowline run` at {}",
+            first_difference(&run, &fw)
+        );
+        eprintln!("{name}: identical to `snowline run`");
+    }
 
     // instructions per frame: every row adds up, and work stays bounded
     let instr = std::fs::read_to_string(out_dir.join("instructions.csv")).unwrap();
