@@ -46,11 +46,11 @@ const MIB: u64 = 1 << 20;
 // `.y4m` here.
 // ---------------------------------------------------------------------------------
 
-fn synthetic_clip() -> (Vec<Vec<u8>>, Vec<Vec<u8>>) {
+fn synthetic_clip(frames: usize, background_frames: usize) -> (Vec<Vec<u8>>, Vec<Vec<u8>>) {
     let t0 = Instant::now();
     let p = SynthParams {
-        frames: CLIP_FRAMES,
-        background_frames: BG_FRAMES,
+        frames,
+        background_frames,
         seed: CLIP_SEED,
         ..SynthParams::scenario(ScenarioName::Inspection)
     };
@@ -79,8 +79,13 @@ struct Csv {
     motion: String,
 }
 
-fn host_run(clip: &[Vec<u8>], bg: &[Vec<u8>], seed: u64) -> Csv {
+/// The core on the host: `set` are `(section, field, value)` parameters, applied in
+/// order before the seed, as the firmware's `set=` arguments are.
+fn host_run(clip: &[Vec<u8>], bg: &[Vec<u8>], seed: u64, set: &[(&str, &str, f64)]) -> Csv {
     let mut pipe = snowline::state::boxed(Compact::new);
+    for &(section, field, value) in set {
+        pipe.set(section, field, value).expect("valid parameter");
+    }
     let mut params = *pipe.params();
     params.seed = seed;
     pipe.set_params(params).expect("valid seed");
@@ -103,22 +108,75 @@ fn host_run(clip: &[Vec<u8>], bg: &[Vec<u8>], seed: u64) -> Csv {
     csv
 }
 
-/// `snowline run CLIP --background BG --out DIR --seed S --quiet`, in this process.
-fn snowline_run(clip: &Path, bg: &Path, out: &Path, seed: u64) {
-    let args = [
+/// `snowline run CLIP [--background BG] --out DIR --seed S --quiet [--set k=v]...`, in
+/// this process.
+fn snowline_run(clip: &Path, bg: Option<&Path>, out: &Path, seed: u64, set: &[(&str, &str, f64)]) {
+    let mut args = vec![
         "snowline".to_string(),
         "run".into(),
         clip.display().to_string(),
-        "--background".into(),
-        bg.display().to_string(),
         "--out".into(),
         out.display().to_string(),
         "--seed".into(),
         seed.to_string(),
         "--quiet".into(),
     ];
+    if let Some(bg) = bg {
+        args.extend(["--background".into(), bg.display().to_string()]);
+    }
+    for (section, field, value) in set {
+        args.extend(["--set".into(), format!("{section}.{field}={value}")]);
+    }
     let cli = snowline::cli::Cli::try_parse_from(&args).expect("snowline run arguments");
     assert_eq!(snowline::cli::main_with(cli), 0, "snowline run {args:?}");
+}
+
+/// Requires the firmware's three CSV files in `fw_dir` to equal `host`'s and those
+/// `snowline run` wrote into `run_dir`, byte for byte.
+fn assert_identical(fw_dir: &Path, host: &Csv, run_dir: &Path) {
+    for (name, host_csv) in [
+        ("tracks.csv", &host.tracks),
+        ("detections.csv", &host.detections),
+        ("motion.csv", &host.motion),
+    ] {
+        let fw = std::fs::read_to_string(fw_dir.join(name)).expect("firmware output file");
+        assert!(
+            fw == *host_csv,
+            "{name} differs between the Cortex-M7 and the host at {}",
+            first_difference(host_csv, &fw)
+        );
+        let run = std::fs::read_to_string(run_dir.join(name)).expect("snowline run output");
+        assert!(
+            fw == run,
+            "{name} differs between the Cortex-M7 and `snowline run` at {}",
+            first_difference(&run, &fw)
+        );
+        eprintln!(
+            "{name}: {} rows, identical on the Cortex-M7, the host and `snowline run`",
+            fw.lines().count() - 1
+        );
+    }
+}
+
+/// A fresh temporary directory for one test.
+fn temp_dir(case: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("snowline-cortex-m7-{}-{case}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("out")).unwrap();
+    eprintln!("clips and firmware outputs in {}", dir.display());
+    dir
+}
+
+fn clean_up(dir: &Path) {
+    if std::env::var_os("SNOWLINE_KEEP_FIRMWARE_RUN").is_some() {
+        eprintln!(
+            "clip, background and firmware outputs kept in {}",
+            dir.display()
+        );
+    } else {
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }
 
 // ---------------------------------------------------------------------------------
@@ -436,11 +494,9 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
     if !have("qemu-system-arm", "--version") {
         return unavailable("qemu-system-arm not found (Debian: apt-get install qemu-system-arm)");
     }
-    let dir = std::env::temp_dir().join(format!("snowline-cortex-m7-{}", std::process::id()));
+    let dir = temp_dir("default");
     let out_dir = dir.join("out");
-    std::fs::create_dir_all(&out_dir).unwrap();
-    eprintln!("clips and firmware outputs in {}", dir.display());
-    let (clip, bg) = synthetic_clip();
+    let (clip, bg) = synthetic_clip(CLIP_FRAMES, BG_FRAMES);
     let (clip_path, bg_path) = (dir.join("clip.y4m"), dir.join("background.y4m"));
     write_y4m(&clip_path, &clip);
     write_y4m(&bg_path, &bg);
@@ -466,39 +522,15 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
     assert_eq!(report_value(&stdout, "background_frames"), BG_FRAMES as u64);
 
     // identical bytes
-    let host = host_run(&clip, &bg, SEED);
-    for (name, host_csv) in [
-        ("tracks.csv", &host.tracks),
-        ("detections.csv", &host.detections),
-        ("motion.csv", &host.motion),
-    ] {
-        let fw = std::fs::read_to_string(out_dir.join(name)).expect("firmware output file");
-        assert!(
-            fw == *host_csv,
-            "{name} differs between the Cortex-M7 and the host at {}",
-            first_difference(host_csv, &fw)
-        );
-        eprintln!("{name}: {} rows, identical", fw.lines().count() - 1);
-    }
-    assert!(
-        host.motion.lines().count() == CLIP_FRAMES + 1,
+    let host = host_run(&clip, &bg, SEED, &[]);
+    let run_dir = dir.join("snowline-run");
+    snowline_run(&clip_path, Some(&bg_path), &run_dir, SEED, &[]);
+    assert_identical(&out_dir, &host, &run_dir);
+    assert_eq!(
+        host.motion.lines().count(),
+        CLIP_FRAMES + 1,
         "one motion row per frame"
     );
-
-    // and `snowline run` (the host binary's code, its own preset and input reader) on
-    // the same files
-    let run_dir = dir.join("snowline-run");
-    snowline_run(&clip_path, &bg_path, &run_dir, SEED);
-    for name in ["tracks.csv", "detections.csv", "motion.csv"] {
-        let fw = std::fs::read_to_string(out_dir.join(name)).unwrap();
-        let run = std::fs::read_to_string(run_dir.join(name)).expect("snowline run output");
-        assert!(
-            fw == run,
-            "{name} differs between the Cortex-M7 and `snowline run` at {}",
-            first_difference(&run, &fw)
-        );
-        eprintln!("{name}: identical to `snowline run`");
-    }
 
     // instructions per frame: every row adds up, and work stays bounded
     let instr = std::fs::read_to_string(out_dir.join("instructions.csv")).unwrap();
@@ -587,12 +619,44 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
             0.15,
         ),
     ]);
-    if std::env::var_os("SNOWLINE_KEEP_FIRMWARE_RUN").is_some() {
-        eprintln!(
-            "clip, background and firmware outputs kept in {}",
-            dir.display()
-        );
-    } else {
-        let _ = std::fs::remove_dir_all(&dir);
+    clean_up(&dir);
+}
+
+/// The other median path (window `t` = 5, the Compact preset's `T_MAX`), without a
+/// background, another seed, on a shorter clip: the same bytes again.
+#[test]
+fn cortex_m7_matches_the_host_with_median_window_5_and_no_background() {
+    const FRAMES: usize = 12;
+    const SEED_B: u64 = 3;
+    let set = [("median", "t", 5.0)];
+    if !target_installed() {
+        return unavailable(&format!("rustup target add {TARGET}"));
     }
+    let elf_path = build_firmware();
+    if !have("qemu-system-arm", "--version") {
+        return unavailable("qemu-system-arm not found (Debian: apt-get install qemu-system-arm)");
+    }
+    let dir = temp_dir("median5");
+    let out_dir = dir.join("out");
+    let (clip, _) = synthetic_clip(FRAMES, 0);
+    let clip_path = dir.join("clip.y4m");
+    write_y4m(&clip_path, &clip);
+    let args = [
+        clip_path.display().to_string(),
+        out_dir.display().to_string(),
+        format!("seed={SEED_B}"),
+        "set=median.t=5".to_string(),
+    ];
+    let stdout = run_qemu(qemu_command(&elf_path, &args), Duration::from_secs(600));
+    assert_eq!(report_value(&stdout, "frames"), FRAMES as u64);
+    let host = host_run(&clip, &[], SEED_B, &set);
+    let run_dir = dir.join("snowline-run");
+    snowline_run(&clip_path, None, &run_dir, SEED_B, &set);
+    assert_identical(&out_dir, &host, &run_dir);
+    eprintln!(
+        "t = 5: preprocess {} instructions per frame (mean), total {}",
+        report_value(&stdout, "preprocess_per_frame_mean"),
+        report_value(&stdout, "instructions_per_frame_mean")
+    );
+    clean_up(&dir);
 }
