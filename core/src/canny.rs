@@ -166,13 +166,16 @@ pub struct CannyStats {
     pub max_magnitude: f32,
 }
 
-/// `u32` scratch words [`canny`] needs for a `w`×`h` frame: the smoothed image, then
-/// room for a padded row or the u16 magnitudes, whichever is larger (1.5·w·h for any
-/// frame of at least 64x24).
+/// `u32` scratch words [`canny`] needs for a `w`×`h` frame: w·h for the smoothed image
+/// (later the magnitudes, then the hysteresis stack) plus room for the row buffers,
+/// at least half a frame: 1.5·w·h for any frame taller than 41 rows.
 pub const fn scratch_words(w: usize, h: usize) -> usize {
+    let n = w * h;
+    let half = n.div_ceil(2);
+    let ring = (R_MAX + 1) * w;
     let row = w + 2 * R_MAX;
-    let mag = (w * h).div_ceil(2);
-    w * h + if row > mag { row } else { mag }
+    let b = if ring > row { ring } else { row };
+    n + if b > half { b } else { half }
 }
 
 /// The normalised Gaussian taps w[0..=r] for σ, and r.
@@ -205,178 +208,340 @@ fn inside_weight(k: &[f32; R_MAX + 1], r: usize, i: usize, n: usize) -> f32 {
     s
 }
 
-/// Step 1: smoothed image as f32 bits in `out[..w*h]`, using `row` (w + 2r words).
-fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, out: &mut [u32], row: &mut [u32]) {
+/// Chunk of a row processed with its accumulator on the stack (vectorisable loops).
+const CH: usize = 64;
+
+#[inline]
+fn f(v: u32) -> f32 {
+    f32::from_bits(v)
+}
+
+/// Step 1: the smoothed image as f32 bits in `a[..w*h]`; `b` holds the padded row, then
+/// the ring of the last r + 1 rows of the in-place vertical pass.
+fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u32]) {
     let (k, r) = kernel(sigma);
-    // vertical pass: u8 rows -> f32 rows
-    const CH: usize = 64;
+    let n = w * h;
+    let (Some(a), Some(img)) = (a.get_mut(..n), img.get(..n)) else {
+        return;
+    };
+    // horizontal pass, u8 → f32, through a zero-padded f32 copy of the row
+    let Some(pad) = b.get_mut(..w + 2 * r) else {
+        return;
+    };
+    // 1 / (weight inside) for the first r columns (the last r mirror them)
+    let mut colscale = [1.0f32; R_MAX];
+    for (x, c) in colscale.iter_mut().enumerate().take(r.min(w)) {
+        *c = 1.0 / inside_weight(&k, r, x, w);
+    }
     let mut acc = [0.0f32; CH];
-    for (y, orow) in out.chunks_exact_mut(w).take(h).enumerate() {
-        let scale = 1.0 / inside_weight(&k, r, y, h);
-        let mut x0 = 0;
-        while x0 < w {
-            let n = CH.min(w - x0);
-            let acc = &mut acc[..n];
-            if let Some(src) = img.get(y * w + x0..y * w + x0 + n) {
-                for (a, &s) in acc.iter_mut().zip(src) {
-                    *a = k[0] * s as f32;
-                }
+    for (src, dst) in img.chunks_exact(w).zip(a.chunks_exact_mut(w)) {
+        pad.iter_mut().for_each(|p| *p = 0);
+        if let Some(mid) = pad.get_mut(r..r + w) {
+            for (p, &s) in mid.iter_mut().zip(src) {
+                *p = (s as f32).to_bits();
+            }
+        }
+        let pad: &[u32] = pad;
+        for (ci, out) in dst.chunks_mut(CH).enumerate() {
+            let x0 = ci * CH;
+            let m = out.len();
+            let acc = &mut acc[..m];
+            let centre = pad.get(r + x0..r + x0 + m).unwrap_or(&[]);
+            for (a, &c) in acc.iter_mut().zip(centre) {
+                *a = k[0] * f(c);
             }
             for (d, &kd) in k.iter().enumerate().take(r + 1).skip(1) {
-                let up = y
-                    .checked_sub(d)
-                    .and_then(|yy| img.get(yy * w + x0..yy * w + x0 + n));
+                let lo = pad.get(r + x0 - d..r + x0 - d + m).unwrap_or(&[]);
+                let hi = pad.get(r + x0 + d..r + x0 + d + m).unwrap_or(&[]);
+                for ((a, &l), &h) in acc.iter_mut().zip(lo).zip(hi) {
+                    *a += kd * (f(l) + f(h));
+                }
+            }
+            for (o, &v) in out.iter_mut().zip(acc.iter()) {
+                *o = v.to_bits();
+            }
+        }
+        // renormalise the border columns (missing pixels count as absent, not as 0)
+        for (x, &sc) in colscale.iter().enumerate().take(r.min(w)) {
+            if let Some(o) = dst.get_mut(x) {
+                *o = (f(*o) * sc).to_bits();
+            }
+            if let Some(o) = dst.get_mut(w - 1 - x) {
+                *o = (f(*o) * sc).to_bits();
+            }
+        }
+    }
+    // vertical pass in place; the ring keeps the original rows y − r ..= y
+    let slots = r + 1;
+    let Some(ring) = b.get_mut(..slots * w) else {
+        return;
+    };
+    for y in 0..h {
+        let (done, rest) = a.split_at_mut(y * w);
+        let _ = done;
+        let (row, below) = rest.split_at_mut(w.min(rest.len()));
+        if let Some(slot) = ring.get_mut((y % slots) * w..(y % slots) * w + w) {
+            slot.copy_from_slice(row);
+        }
+        let scale = 1.0 / inside_weight(&k, r, y, h);
+        let ring: &[u32] = ring;
+        // ring offset of original row y − d, for d = 0..=r
+        let mut up_at = [usize::MAX; R_MAX + 1];
+        for (d, u) in up_at.iter_mut().enumerate().take(r + 1) {
+            if y >= d {
+                *u = ((y - d) % slots) * w;
+            }
+        }
+        for (ci, out) in row.chunks_mut(CH).enumerate() {
+            let x0 = ci * CH;
+            let m = out.len();
+            let acc = &mut acc[..m];
+            let centre = ring.get(up_at[0] + x0..up_at[0] + x0 + m).unwrap_or(&[]);
+            for (a, &c) in acc.iter_mut().zip(centre) {
+                *a = k[0] * f(c);
+            }
+            for (d, &kd) in k.iter().enumerate().take(r + 1).skip(1) {
+                let up = up_at
+                    .get(d)
+                    .filter(|&&u| u != usize::MAX)
+                    .and_then(|&u| ring.get(u + x0..u + x0 + m));
                 let dn = if y + d < h {
-                    img.get((y + d) * w + x0..(y + d) * w + x0 + n)
+                    let s = (d - 1) * w + x0;
+                    below.get(s..s + m)
                 } else {
                     None
                 };
                 match (up, dn) {
                     (Some(u), Some(v)) => {
                         for ((a, &p), &q) in acc.iter_mut().zip(u).zip(v) {
-                            *a += kd * (p as f32 + q as f32);
+                            *a += kd * (f(p) + f(q));
                         }
                     }
                     (Some(u), None) | (None, Some(u)) => {
                         for (a, &p) in acc.iter_mut().zip(u) {
-                            *a += kd * p as f32;
+                            *a += kd * f(p);
                         }
                     }
                     (None, None) => {}
                 }
             }
-            if let Some(o) = orow.get_mut(x0..x0 + n) {
-                for (o, &a) in o.iter_mut().zip(acc.iter()) {
-                    *o = (a * scale).to_bits();
+            for (o, &v) in out.iter_mut().zip(acc.iter()) {
+                *o = (v * scale).to_bits();
+            }
+        }
+    }
+}
+
+/// `r[s..s + n]`, or empty.
+#[inline]
+fn win(r: &[u32], s: usize, n: usize) -> &[u32] {
+    r.get(s..s + n).unwrap_or(&[])
+}
+
+/// Smallest magnitude kept (2⁻⁸ Sobel gray levels); smaller ones are float rounding on
+/// flat areas and count as 0.
+const MAG_MIN: f32 = 1.0 / 256.0;
+
+/// Low mantissa bits of a stored magnitude that hold the interpolation weight instead.
+const WBITS: u32 = 12;
+const WMASK: u32 = (1 << WBITS) - 1;
+const WMAX: f32 = WMASK as f32;
+
+/// The gradient's sector and interpolation weight: (byte, weight). Byte bit 7 = gx and
+/// gy have the same sign (skimage's rule, zeros count as both), bit 6 = |gy| ≥ |gx|;
+/// the weight is round(4095·min/max) (it travels in the magnitude's low bits).
+#[inline]
+fn sector(gx: f32, gy: f32) -> (u8, u32) {
+    // same sign: the sign bits agree, or either is zero
+    let same = ((gx.to_bits() ^ gy.to_bits()) >> 31 == 0) | (gx == 0.0) | (gy == 0.0);
+    let (ax, ay) = (math::abs(gx), math::abs(gy));
+    let major_y = ay >= ax;
+    let lo = ax.min(ay);
+    let hi = ax.max(ay).max(f32::MIN_POSITIVE);
+    // lo ≤ hi, so the ratio is in [0, 1] and the cast cannot saturate
+    // round to nearest by the 2²³ trick (the ratio is in [0, 1]): no saturating cast
+    let q = (lo / hi * WMAX + 8_388_608.0).to_bits() & 0x7F_FFFF;
+    (((same as u8) << 7) | ((major_y as u8) << 6), q.min(WMASK))
+}
+
+/// The magnitude of a stored word (weight bits cleared).
+#[inline]
+fn mag_of(v: u32) -> f32 {
+    f(v & !WMASK)
+}
+
+/// Gradient direction modulo π (bin of [`DIR_BINS`]) of every sector byte with the top
+/// 6 bits of the weight in its low bits.
+fn direction_table() -> [u8; 256] {
+    let mut t = [0u8; 256];
+    let half_pi = core::f32::consts::FRAC_PI_2;
+    for (s, v) in t.iter_mut().enumerate() {
+        let a = fast_atan_unit(((s & 63) as f32 + 0.5) / 64.0);
+        let same = s & 0x80 != 0;
+        let major_y = s & 0x40 != 0;
+        let ang = match (same, major_y) {
+            (true, false) => a,
+            (true, true) => half_pi - a,
+            (false, true) => half_pi + a,
+            (false, false) => core::f32::consts::PI - a,
+        };
+        let b = (ang * (DIR_BINS as f32 / core::f32::consts::PI) + 0.5) as usize;
+        *v = (b % DIR_BINS) as u8;
+    }
+    t
+}
+
+/// Step 2: Sobel magnitudes (f32 bits, the interpolation weight in the low 12 bits)
+/// replace the smoothed image in `a`, row by row; `b` keeps the two original rows the
+/// next row needs and the row's gx, gy (4·w words). Sector bytes go to `sec`. Fills the
+/// histogram of f32 exponents when `hist` is given; returns the largest magnitude.
+fn gradient(
+    a: &mut [u32],
+    b: &mut [u32],
+    sec: &mut [u8],
+    w: usize,
+    h: usize,
+    mut hist: Option<&mut [u32; 256]>,
+) -> f32 {
+    let mut max_bits = 0u32;
+    let (ring, rest) = b.split_at_mut((2 * w).min(b.len()));
+    let (gxb, rest) = rest.split_at_mut(w.min(rest.len()));
+    let gyb = rest.get_mut(..w).unwrap_or(&mut []);
+    for y in 0..h {
+        let (_, tail) = a.split_at_mut(y * w);
+        let (row, below) = tail.split_at_mut(w.min(tail.len()));
+        // the original row y into slot y % 2 (row y − 1 is in the other slot)
+        let cur = (y % 2) * w;
+        let prv = ((y + 1) % 2) * w;
+        if let Some(slot) = ring.get_mut(cur..cur + w) {
+            slot.copy_from_slice(row);
+        }
+        let ring: &[u32] = ring;
+        let mid = win(ring, cur, w);
+        let above = if y > 0 { win(ring, prv, w) } else { mid };
+        let below = if y + 1 < h { win(below, 0, w) } else { mid };
+        // gx, gy of the inner columns: straight slices, vectorisable
+        let n = w - 2;
+        let (al, ac, ar) = (win(above, 0, n), win(above, 1, n), win(above, 2, n));
+        let (ml, mr) = (win(mid, 0, n), win(mid, 2, n));
+        let (bl, bc, br) = (win(below, 0, n), win(below, 1, n), win(below, 2, n));
+        let gxs = gxb.get_mut(1..w - 1).unwrap_or(&mut []);
+        let left = al.iter().zip(ml).zip(bl);
+        let right = ar.iter().zip(mr).zip(br);
+        for (g, (((&a0, &m0), &b0), ((&a2, &m2), &b2))) in gxs.iter_mut().zip(left.zip(right)) {
+            *g = ((f(a2) + 2.0 * f(m2) + f(b2)) - (f(a0) + 2.0 * f(m0) + f(b0))).to_bits();
+        }
+        let gys = gyb.get_mut(1..w - 1).unwrap_or(&mut []);
+        let top = al.iter().zip(ac).zip(ar);
+        let bot = bl.iter().zip(bc).zip(br);
+        for (g, (((&a0, &a1), &a2), ((&b0, &b1), &b2))) in gys.iter_mut().zip(top.zip(bot)) {
+            *g = ((f(b0) + 2.0 * f(b1) + f(b2)) - (f(a0) + 2.0 * f(a1) + f(a2))).to_bits();
+        }
+        // the two border columns replicate their neighbour
+        let at = |r: &[u32], x: usize| r.get(x).map_or(0.0, |&v| f(v));
+        for x in [0, w - 1] {
+            let xl = x.saturating_sub(1);
+            let xr = if x + 1 < w { x + 1 } else { x };
+            let (a0, a1, a2) = (at(above, xl), at(above, x), at(above, xr));
+            let (m0, m2) = (at(mid, xl), at(mid, xr));
+            let (b0, b1, b2) = (at(below, xl), at(below, x), at(below, xr));
+            if let (Some(gx), Some(gy)) = (gxb.get_mut(x), gyb.get_mut(x)) {
+                *gx = ((a2 + 2.0 * m2 + b2) - (a0 + 2.0 * m0 + b0)).to_bits();
+                *gy = ((b0 + 2.0 * b1 + b2) - (a0 + 2.0 * a1 + a2)).to_bits();
+            }
+        }
+        let Some(srow) = sec.get_mut(y * w..y * w + w) else {
+            continue;
+        };
+        // magnitude, then sector and weight
+        for ((o, &gx), &gy) in row.iter_mut().zip(gxb.iter()).zip(gyb.iter()) {
+            let (gx, gy) = (f(gx), f(gy));
+            *o = math::sqrt(gx * gx + gy * gy).to_bits();
+        }
+        for (((o, s), &gx), &gy) in row
+            .iter_mut()
+            .zip(srow.iter_mut())
+            .zip(gxb.iter())
+            .zip(gyb.iter())
+        {
+            let (gx, gy) = (f(gx), f(gy));
+            let mag = f(*o);
+            let mag = if mag >= MAG_MIN { mag } else { 0.0 };
+            let (sb, wq) = sector(gx, gy);
+            *o = (mag.to_bits() & !WMASK) | wq;
+            *s = sb | (wq >> (WBITS - 6)) as u8;
+        }
+        // positive f32 order like their bits
+        max_bits = row.iter().fold(max_bits, |m, &o| m.max(o & !WMASK));
+        if let Some(hist) = hist.as_deref_mut() {
+            for &o in row.iter() {
+                if let Some(c) = hist.get_mut((o >> 23) as usize & 0xFF) {
+                    *c += 1;
                 }
             }
-            x0 += n;
         }
     }
-    // horizontal pass in place through a zero-padded copy of each row
-    let mut edge_scale = [1.0f32; 2 * R_MAX];
-    let nb = r.min(w);
-    for i in 0..nb {
-        if let Some(s) = edge_scale.get_mut(i) {
-            *s = 1.0 / inside_weight(&k, r, i, w);
-        }
-        if let Some(s) = edge_scale.get_mut(R_MAX + i) {
-            *s = 1.0 / inside_weight(&k, r, w - 1 - i, w);
-        }
+    f(max_bits)
+}
+
+/// MATLAB's automatic thresholds from the magnitudes in `mags`: the 64-bin histogram
+/// of m / max (bin = round(63·m/max)), high = (first bin whose cumulative count exceeds
+/// `not_edges`·n, + 1) / 64 · max. That bin is the bin of the r-th smallest magnitude,
+/// r = ⌊not_edges·n⌋ + 1, found exactly by a radix select on the f32 bits (`hist` holds
+/// the exponents' counts) with at most two more passes.
+fn auto_high(mags: &[u32], hist: &[u32; 256], max: f32, not_edges: f32) -> f32 {
+    let n = mags.len();
+    if n == 0 || max.is_nan() || max <= 0.0 {
+        return f32::INFINITY;
     }
-    let Some(pad) = row.get_mut(..w + 2 * r) else {
-        return;
-    };
-    for orow in out.chunks_exact_mut(w).take(h) {
-        pad.iter_mut().for_each(|p| *p = 0);
-        if let Some(mid) = pad.get_mut(r..r + w) {
-            mid.copy_from_slice(orow);
+    let rank = ((not_edges * n as f32) as usize + 1).min(n); // 1-based
+    let bin_of = |m: f32| -> usize { ((m * 63.0 / max + 0.5) as usize).min(63) };
+    // level 1: exponent bucket holding the rank
+    let mut cum = 0usize;
+    let mut e = 255usize;
+    for (i, &c) in hist.iter().enumerate() {
+        if cum + c as usize >= rank {
+            e = i;
+            break;
         }
-        let pad: &[u32] = pad;
-        for (x, o) in orow.iter_mut().enumerate() {
-            let c = pad.get(x..x + 2 * r + 1).unwrap_or(&[]);
-            let mut s = 0.0f32;
-            // taps symmetric around c[r]
-            for (d, &kd) in k.iter().enumerate().take(r + 1) {
-                let a = c.get(r - d).map_or(0.0, |&v| f32::from_bits(v));
-                let b = if d == 0 {
-                    0.0
-                } else {
-                    c.get(r + d).map_or(0.0, |&v| f32::from_bits(v))
-                };
-                s += kd * (a + b);
+        cum += c as usize;
+    }
+    let r1 = rank - cum;
+    // level 2: the next 8 bits inside that bucket
+    let mut h2 = [0u32; 256];
+    for &v in mags {
+        if (v >> 23) as usize == e {
+            if let Some(c) = h2.get_mut(((v >> 15) & 0xFF) as usize) {
+                *c += 1;
             }
-            if x < nb {
-                s *= edge_scale.get(x).copied().unwrap_or(1.0);
-            }
-            if w - 1 - x < nb {
-                s *= edge_scale.get(R_MAX + (w - 1 - x)).copied().unwrap_or(1.0);
-            }
-            *o = s.to_bits();
         }
     }
-}
-
-/// Sobel gradient (gx, gy) of the f32 image at (x, y), neighbours clamped into the frame.
-#[inline]
-fn sobel(b: &[u32], w: usize, h: usize, x: usize, y: usize) -> (f32, f32) {
-    let xm = x.saturating_sub(1);
-    let xp = if x + 1 < w { x + 1 } else { x };
-    let ym = y.saturating_sub(1);
-    let yp = if y + 1 < h { y + 1 } else { y };
-    let p = |xx: usize, yy: usize| b.get(yy * w + xx).map_or(0.0, |&v| f32::from_bits(v));
-    let (a, bb, c) = (p(xm, ym), p(x, ym), p(xp, ym));
-    let (d, f) = (p(xm, y), p(xp, y));
-    let (g, hh, i) = (p(xm, yp), p(x, yp), p(xp, yp));
-    let gx = (c + 2.0 * f + i) - (a + 2.0 * d + g);
-    let gy = (g + 2.0 * hh + i) - (a + 2.0 * bb + c);
-    (gx, gy)
-}
-
-/// u16 magnitude `i` from the packed words.
-#[inline]
-fn mag_at(m: &[u32], i: usize) -> f32 {
-    m.get(i / 2).map_or(0.0, |&v| {
-        decode_mag(((v >> ((i & 1) * 16)) & 0xFFFF) as u16)
-    })
-}
-
-/// Smallest non-zero magnitude the 16-bit code holds (2⁻⁸ Sobel gray levels); smaller
-/// ones (float rounding on flat areas) count as 0.
-const MAG_MIN: f32 = 1.0 / 256.0;
-/// Exponent bias of the code: [`MAG_MIN`] has code exponent 1.
-const MAG_EXP0: u32 = 127 - 9;
-
-/// 16-bit float code of a magnitude: 5-bit exponent from 2⁻⁸, 11-bit mantissa,
-/// truncated; 0 below 2⁻¹⁶, saturating at the top. Order-preserving.
-#[inline]
-fn encode_mag(m: f32) -> u16 {
-    if m.is_nan() || m < MAG_MIN {
-        return 0;
+    let mut cum2 = 0usize;
+    let mut m8 = 255u32;
+    for (i, &c) in h2.iter().enumerate() {
+        if cum2 + c as usize >= r1 {
+            m8 = i as u32;
+            break;
+        }
+        cum2 += c as usize;
     }
-    let bits = m.to_bits();
-    let e = (bits >> 23).saturating_sub(MAG_EXP0);
-    if e > 31 {
-        return u16::MAX;
-    }
-    ((e << 11) | ((bits >> 12) & 0x7FF)) as u16
-}
-
-/// Inverse of [`encode_mag`] (to within its truncation).
-#[inline]
-fn decode_mag(c: u16) -> f32 {
-    if c == 0 {
-        return 0.0;
-    }
-    let c = c as u32;
-    f32::from_bits((((c >> 11) + MAG_EXP0) << 23) | ((c & 0x7FF) << 12))
-}
-
-/// Gradient direction modulo π as a bin of [`DIR_BINS`], from a rational approximation
-/// of atan (error < 0.3°, far below a bin).
-#[inline]
-fn dir_bin(gx: f32, gy: f32) -> u8 {
-    // fold into angle in [0, π): (gx, gy) and (−gx, −gy) are the same direction
-    let (gx, gy) = if gy < 0.0 || (gy == 0.0 && gx < 0.0) {
-        (-gx, -gy)
+    let lo_bits = ((e as u32) << 23) | (m8 << 15);
+    let lo = f(lo_bits);
+    let hi = f(lo_bits + (1 << 15));
+    let (bl, bh) = (bin_of(lo), bin_of(hi));
+    let b = if bl == bh {
+        bl
     } else {
-        (gx, gy)
+        // a bin edge inside [lo, hi): count exactly below it
+        let edge = (bl as f32 + 0.5) / 63.0 * max;
+        let below = mags.iter().filter(|&&v| mag_of(v) < edge).count();
+        if below >= rank {
+            bl
+        } else {
+            bl + 1
+        }
     };
-    let ax = math::abs(gx);
-    let ay = gy; // ≥ 0
-                 // angle of (ax, ay) in [0, π/2]
-    let a = if ax >= ay {
-        fast_atan_unit(if ax > 0.0 { ay / ax } else { 0.0 })
-    } else {
-        core::f32::consts::FRAC_PI_2 - fast_atan_unit(ax / ay)
-    };
-    let ang = if gx < 0.0 {
-        core::f32::consts::PI - a
-    } else {
-        a
-    };
-    let b = (ang * (DIR_BINS as f32 / core::f32::consts::PI) + 0.5) as usize;
-    (b % DIR_BINS) as u8
+    (b + 1) as f32 / 64.0 * max
 }
 
 /// atan(t) for t in [0, 1], max error about 0.0015 rad (0.09°).
@@ -485,108 +650,77 @@ pub fn canny(
     if !(sigma > 0.0 && sigma <= SIGMA_MAX) {
         return Err(CannyError::BadSigma { sigma });
     }
-    let edges = &mut edges[..n];
+    let Some(edges) = edges.get_mut(..n) else {
+        return Ok(CannyStats::default());
+    };
     edges.iter_mut().for_each(|e| *e = 0);
     if w < 3 || h < 3 {
         return Ok(CannyStats::default());
     }
-    let (blur, rest) = words.split_at_mut(n);
+    let (a, b) = words.split_at_mut(n);
     // 1. smooth
-    smooth(img, w, h, sigma, blur, rest);
-    // 2. gradient magnitude, packed u16, and its maximum
-    let mags = &mut rest[..n.div_ceil(2)];
-    let mut maxm = 0.0f32;
-    for y in 0..h {
-        for x in 0..w {
-            let (gx, gy) = sobel(blur, w, h, x, y);
-            let q = encode_mag(math::sqrt(gx * gx + gy * gy));
-            maxm = maxm.max(decode_mag(q));
-            let q = q as u32;
-            let i = y * w + x;
-            if let Some(word) = mags.get_mut(i / 2) {
-                let sh = (i & 1) * 16;
-                *word = (*word & !(0xFFFF << sh)) | (q << sh);
-            }
-        }
-    }
-    let max_magnitude = maxm;
+    smooth(img, w, h, sigma, a, b);
+    // 2. gradient magnitudes (f32, in place of the smoothed image) and sector bytes
+    let mut hist = [0u32; 256];
+    let max_magnitude = gradient(a, b, edges, w, h, params.auto.then_some(&mut hist));
+    let mags: &[u32] = a;
     // 3. thresholds
-    let (low, high) = match (params.auto, params.not_edges, params.ratio) {
-        (false, _, _) => (params.low, params.high),
-        (true, not_edges, ratio) => {
-            if maxm <= 0.0 {
-                (f32::INFINITY, f32::INFINITY)
-            } else {
-                let mut hist = [0u32; 64];
-                for i in 0..n {
-                    let q = mag_at(mags, i);
-                    let b = (q * 63.0 / maxm + 0.5) as usize;
-                    if let Some(c) = hist.get_mut(b.min(63)) {
-                        *c += 1;
-                    }
-                }
-                let target = not_edges * n as f32;
-                let mut cum = 0u32;
-                let mut bin = 63;
-                for (b, &c) in hist.iter().enumerate() {
-                    cum += c;
-                    if cum as f32 > target {
-                        bin = b;
-                        break;
-                    }
-                }
-                let high = (bin + 1) as f32 / 64.0 * max_magnitude;
-                (ratio * high, high)
-            }
-        }
+    let (low, high) = if params.auto {
+        let high = auto_high(mags, &hist, max_magnitude, params.not_edges);
+        (params.ratio * high, high)
+    } else {
+        (params.low, params.high)
     };
-    // 4. non-maximum suppression into the edge map (WEAK / STRONG | direction)
-    let (lowq, highq) = (low, high);
-    for y in 1..h - 1 {
-        for x in 1..w - 1 {
-            let i = y * w + x;
-            let m = mag_at(mags, i);
-            if m.is_nan() || m < lowq || m <= 0.0 {
+    // 4. non-maximum suppression: sector bytes → WEAK / STRONG | direction, or 0
+    let dirs = direction_table();
+    // neighbour offsets (p1, p2) on the + side per sector (bits 7, 6), as skimage picks
+    // them, (dy, dx): opposite signs & |gx| > |gy|: (0, 1), (−1, 1); opposite & |gy| ≥
+    // |gx|: (1, 0), (1, −1); same & |gx| > |gy|: (0, 1), (1, 1); same & |gy| ≥ |gx|:
+    // (1, 0), (1, 1). As wrapping index offsets: the − side is i − o.
+    let offs: [(usize, usize); 4] = [
+        (1, 1usize.wrapping_sub(w)),
+        (w, w - 1),
+        (1, w + 1),
+        (w, w + 1),
+    ];
+    let m_at = |i: usize| mags.get(i).map_or(0.0, |&v| mag_of(v));
+    for y in 0..h {
+        let Some(row) = edges.get_mut(y * w..y * w + w) else {
+            continue;
+        };
+        if y == 0 || y == h - 1 {
+            row.iter_mut().for_each(|e| *e = 0);
+            continue;
+        }
+        for (x, e) in row.iter_mut().enumerate() {
+            let sec = *e;
+            *e = 0;
+            if x == 0 || x == w - 1 {
                 continue;
             }
-            let (gx, gy) = sobel(blur, w, h, x, y);
-            // skimage's names: isobel = along rows (y), jsobel = along columns (x)
-            let (is, js) = (gy, gx);
-            let (ai, aj) = (math::abs(is), math::abs(js));
-            let same = (is >= 0.0 && js >= 0.0) || (is <= 0.0 && js <= 0.0);
-            // (di, dj) offsets of the two neighbours on the + side; − side mirrored
-            let (wgt, p1, p2) = if same {
-                if ai >= aj {
-                    (aj / ai, (1isize, 0isize), (1isize, 1isize))
-                } else {
-                    (ai / aj, (0, 1), (1, 1))
-                }
-            } else if ai >= aj {
-                (aj / ai, (1, 0), (1, -1))
-            } else {
-                (ai / aj, (0, 1), (-1, 1))
-            };
-            let at = |d: (isize, isize)| {
-                let yy = (y as isize + d.0) as usize;
-                let xx = (x as isize + d.1) as usize;
-                mag_at(mags, yy * w + xx)
-            };
-            let c_plus = at(p2) * wgt + at(p1) * (1.0 - wgt);
+            let i = y * w + x;
+            let v = mags.get(i).copied().unwrap_or(0);
+            let m = mag_of(v);
+            if m.is_nan() || m < low || m <= 0.0 {
+                continue;
+            }
+            let wgt = (v & WMASK) as f32 * (1.0 / WMAX);
+            let (o1, o2) = offs.get((sec >> 6) as usize).copied().unwrap_or((0, 0));
+            // x ∈ [1, w − 1) and y ∈ [1, h − 1): i ± w ± 1 stays inside
+            let c_plus = m_at(i.wrapping_add(o2)) * wgt + m_at(i.wrapping_add(o1)) * (1.0 - wgt);
             if c_plus > m {
                 continue;
             }
-            let c_minus = at((-p2.0, -p2.1)) * wgt + at((-p1.0, -p1.1)) * (1.0 - wgt);
+            let c_minus = m_at(i.wrapping_sub(o2)) * wgt + m_at(i.wrapping_sub(o1)) * (1.0 - wgt);
             if c_minus > m {
                 continue;
             }
-            let d = dir_bin(gx, gy);
-            if let Some(e) = edges.get_mut(i) {
-                *e = if m >= highq { STRONG | d } else { WEAK | d };
-            }
+            let d = dirs.get(sec as usize).copied().unwrap_or(0);
+            *e = if m >= high { STRONG | d } else { WEAK | d };
         }
     }
-    // 5. hysteresis: the stack reuses the smoothed image's words (no longer needed)
-    let count = hysteresis(edges, w, blur);
+    // 5. hysteresis: the stack reuses the magnitudes' words (no longer needed)
+    let count = hysteresis(edges, w, a);
     Ok(CannyStats {
         edge_pixels: count,
         low,
@@ -807,40 +941,27 @@ mod tests {
     }
 
     #[test]
-    fn magnitude_code_is_monotone_and_accurate() {
-        let mut prev = 0u16;
-        let mut m = MAG_MIN;
-        while m < 60000.0 {
-            let c = encode_mag(m);
-            assert!(c >= prev);
-            let d = decode_mag(c);
-            assert!(d <= m && m - d <= m / 2048.0, "{m} -> {d}");
-            prev = c;
-            m *= 1.0007;
-        }
-        assert_eq!(encode_mag(0.0), 0);
-        assert_eq!(encode_mag(f32::NAN), 0);
-        assert_eq!(encode_mag(1e9), u16::MAX);
-        assert_eq!(decode_mag(0), 0.0);
-    }
-
-    #[test]
     fn direction_bins_cover_half_circle() {
-        assert_eq!(dir_bin(1.0, 0.0), 0);
-        assert_eq!(dir_bin(-1.0, 0.0), 0);
-        assert_eq!(dir_bin(0.0, 1.0), 32);
-        assert_eq!(dir_bin(0.0, -1.0), 32);
-        assert_eq!(dir_bin(1.0, 1.0), 16);
-        assert_eq!(dir_bin(-1.0, 1.0), 48);
-        assert_eq!(dir_bin(1.0, -1.0), 48);
+        let t = direction_table();
+        let dir = |gx: f32, gy: f32| {
+            let (b, q) = sector(gx, gy);
+            t[(b | (q >> (WBITS - 6)) as u8) as usize]
+        };
+        assert_eq!(dir(1.0, 0.0), 0);
+        assert_eq!(dir(-1.0, 0.0), 0);
+        assert_eq!(dir(0.0, 1.0), 32);
+        assert_eq!(dir(0.0, -1.0), 32);
+        assert_eq!(dir(1.0, 1.0), 16);
+        assert_eq!(dir(-1.0, 1.0), 48);
+        assert_eq!(dir(1.0, -1.0), 48);
         for k in 0..720 {
             let a = k as f32 * core::f32::consts::PI / 360.0;
             let (s, c) = math::sin_cos(a);
             let want = math::rem_euclid(math::round(a * 64.0 / core::f32::consts::PI), 64.0);
-            let got = dir_bin(c, s) as f32;
+            let got = dir(c, s) as f32;
             let diff = math::abs(got - want);
             assert!(
-                diff < 0.5 || math::abs(diff - 64.0) < 0.5 || diff <= 1.0,
+                diff <= 1.0 || math::abs(diff - 64.0) <= 1.0,
                 "{a}: {got} {want}"
             );
         }

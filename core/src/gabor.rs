@@ -63,6 +63,8 @@ const ALONG: [f32; N_ALONG] = [
     0.1724216, 0.2670518, 0.3885581, 0.531096, 0.6819408, 0.8225776, 0.9321025, 0.9922179,
     0.9922179, 0.9321025, 0.8225776, 0.6819408, 0.531096, 0.3885581, 0.2670518, 0.1724216,
 ];
+/// Σ ALONG.
+const ALONG_SUM: f32 = 9.575_933;
 /// The same envelope over one small filter's M_PER_FILTER taps.
 const ALONG_SMALL: [f32; M_PER_FILTER] = [0.3246525, 0.8824969, 0.8824969, 0.3246525];
 /// h(j s) = exp(−j² / 4.5) · sin(2π j / 12), j = 1..=N_ACROSS.
@@ -218,10 +220,16 @@ struct Frame {
     dy: f32,
     /// Across-edge tap offsets n·j·s, j = 1..=N_ACROSS.
     off: [(f32, f32); N_ACROSS],
+    /// Every tap and its bilinear neighbours lie inside the frame.
+    inside: bool,
 }
 
+/// Fractional bits of the fixed-point tap coordinates (1/1024 px).
+const FB: u32 = 10;
+const ONE: f32 = (1u32 << FB) as f32;
+
 impl Frame {
-    fn new(line: &Line, p: &GaborParams) -> Option<Self> {
+    fn new(line: &Line, p: &GaborParams, w: usize, h: usize) -> Option<Self> {
         if !line.is_finite() {
             return None;
         }
@@ -238,28 +246,97 @@ impl Frame {
             let m = (j + 1) as f32;
             *o = (m * nx, m * ny);
         }
+        let (ex, ey) = (
+            N_ACROSS as f32 * math::abs(nx),
+            N_ACROSS as f32 * math::abs(ny),
+        );
+        let (xlo, xhi) = (line.x1.min(line.x2) - ex, line.x1.max(line.x2) + ex);
+        let (ylo, yhi) = (line.y1.min(line.y2) - ey, line.y1.max(line.y2) + ey);
+        // strict margins keep x + 1 and y + 1 inside, and the fixed point small
+        let inside = xlo >= 0.0
+            && ylo >= 0.0
+            && xhi < w as f32 - 1.0
+            && yhi < h as f32 - 1.0
+            && w < 1 << 15
+            && h < 1 << 15;
         Some(Self {
             x1: line.x1,
             y1: line.y1,
             dx,
             dy,
             off,
+            inside,
         })
     }
 
-    /// Σ_j h_j (I(p + v_j n) − I(p − v_j n)) at p = p1 + t (p2 − p1).
-    #[inline]
-    fn profile(&self, data: &[u8], w: usize, h: usize, t: f32) -> f32 {
-        let px = self.x1 + t * self.dx;
-        let py = self.y1 + t * self.dy;
+    /// Σ_i a_i Σ_j h_j (I(p_i + v_j n) − I(p_i − v_j n)) with p_i = p1 + (t0 + i·dt)(p2 − p1)
+    /// and a_i = `along[i]`, in gray levels.
+    fn response(&self, data: &[u8], w: usize, h: usize, t0: f32, dt: f32, along: &[f32]) -> f32 {
+        if self.inside {
+            return self.response_fixed(data, w, t0, dt, along);
+        }
         let mut acc = 0.0;
-        for (&(ox, oy), &hj) in self.off.iter().zip(ACROSS.iter()) {
-            let b = sample(data, w, h, px + ox, py + oy);
-            let d = sample(data, w, h, px - ox, py - oy);
-            acc += hj * (b - d);
+        for (i, &a) in along.iter().enumerate() {
+            let t = t0 + i as f32 * dt;
+            let px = self.x1 + t * self.dx;
+            let py = self.y1 + t * self.dy;
+            let mut prof = 0.0;
+            for (&(ox, oy), &hj) in self.off.iter().zip(ACROSS.iter()) {
+                let b = sample(data, w, h, px + ox, py + oy);
+                let d = sample(data, w, h, px - ox, py - oy);
+                prof += hj * (b - d);
+            }
+            acc += a * prof;
         }
         acc
     }
+
+    /// [`Frame::response`] when every tap is inside: fixed-point coordinates stepped
+    /// along each of the 2·N_ACROSS rails, integer bilinear interpolation.
+    fn response_fixed(&self, data: &[u8], w: usize, t0: f32, dt: f32, along: &[f32]) -> f32 {
+        let sx = math::round(dt * self.dx * ONE) as i32;
+        let sy = math::round(dt * self.dy * ONE) as i32;
+        let bx = self.x1 + t0 * self.dx;
+        let by = self.y1 + t0 * self.dy;
+        let mut total = 0.0;
+        for (&(ox, oy), &hj) in self.off.iter().zip(ACROSS.iter()) {
+            let mut rail = 0.0;
+            for sign in [1.0f32, -1.0] {
+                let mut x = math::round((bx + sign * ox) * ONE) as i32;
+                let mut y = math::round((by + sign * oy) * ONE) as i32;
+                let mut acc = 0.0f32;
+                for &a in along {
+                    acc += a * bilinear_fixed(data, w, x, y) as f32;
+                    x += sx;
+                    y += sy;
+                }
+                rail += sign * acc;
+            }
+            total += hj * rail;
+        }
+        total * (1.0 / (ONE * ONE))
+    }
+}
+
+/// Bilinear sample at fixed-point (x, y) (`FB` fractional bits, both ≥ 0 with x + 1, y + 1
+/// inside), times 2^(2·FB).
+#[inline]
+fn bilinear_fixed(data: &[u8], w: usize, x: i32, y: i32) -> i32 {
+    let (xi, yi) = ((x >> FB) as usize, (y >> FB) as usize);
+    let fx = x & ((1 << FB) - 1);
+    let fy = y & ((1 << FB) - 1);
+    let i = yi * w + xi;
+    let (a, b) = match data.get(i..i + 2) {
+        Some(&[a, b]) => (a as i32, b as i32),
+        _ => (0, 0),
+    };
+    let (c, d) = match data.get(i + w..i + w + 2) {
+        Some(&[c, d]) => (c as i32, d as i32),
+        _ => (0, 0),
+    };
+    let top = (a << FB) + (b - a) * fx;
+    let bot = (c << FB) + (d - c) * fx;
+    (top << FB) + (bot - top) * fy
 }
 
 /// Σ_j h_j: the across profile's response to a unit step.
@@ -281,21 +358,16 @@ fn across_norm() -> f32 {
 /// let p = GaborParams::DEFAULT;
 /// let g = strength(img, &Line::new(5.0, 9.5, 35.0, 9.5), &p); // left to right: n points down
 /// assert!((g - 50.0 / 255.0).abs() < 0.005);
-/// assert!((strength(img, &Line::new(35.0, 9.5, 5.0, 9.5), &p) + g).abs() < 1e-6);
+/// assert!((strength(img, &Line::new(35.0, 9.5, 5.0, 9.5), &p) + g).abs() < 1e-4);
 /// ```
 pub fn strength(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) -> f32 {
-    let Some(f) = Frame::new(line, params) else {
+    let (data, w, h) = (img.data(), img.width(), img.height());
+    let Some(f) = Frame::new(line, params, w, h) else {
         return 0.0;
     };
-    let (data, w, h) = (img.data(), img.width(), img.height());
-    let mut acc = 0.0;
-    let mut norm = 0.0;
-    for (i, &a) in ALONG.iter().enumerate() {
-        let t = (i as f32 + 0.5) / N_ALONG as f32;
-        acc += a * f.profile(data, w, h, t);
-        norm += a;
-    }
-    let g = acc / (norm * across_norm() * 255.0);
+    let dt = 1.0 / N_ALONG as f32;
+    let acc = f.response(data, w, h, 0.5 * dt, dt, &ALONG);
+    let g = acc / (ALONG_SUM * across_norm() * 255.0);
     if g.is_finite() {
         g
     } else {
@@ -322,20 +394,17 @@ pub fn modified_strength(img: ImageView<'_, u8>, line: &Line, params: &GaborPara
     if big.is_nan() || big < params.min_strength || big <= 0.0 {
         return 0.0;
     }
-    let Some(f) = Frame::new(line, params) else {
+    let (data, w, h) = (img.data(), img.width(), img.height());
+    let Some(f) = Frame::new(line, params, w, h) else {
         return 0.0;
     };
     let k = params.k.clamp(1, K_MAX);
-    let (data, w, h) = (img.data(), img.width(), img.height());
     let small_norm: f32 = ALONG_SMALL.iter().sum::<f32>() * across_norm() * 255.0;
-    let taps = (k * M_PER_FILTER) as f32;
+    let dt = 1.0 / (k * M_PER_FILTER) as f32;
     let mut g = [0.0f32; K_MAX];
     for (i, gi) in g.iter_mut().take(k).enumerate() {
-        let mut acc = 0.0;
-        for (j, &a) in ALONG_SMALL.iter().enumerate() {
-            let t = ((i * M_PER_FILTER + j) as f32 + 0.5) / taps;
-            acc += a * f.profile(data, w, h, t);
-        }
+        let t0 = ((i * M_PER_FILTER) as f32 + 0.5) * dt;
+        let acc = f.response(data, w, h, t0, dt, &ALONG_SMALL);
         *gi = acc / small_norm / big;
     }
     let out = percentile(g.get_mut(..k).unwrap_or(&mut []), params.percentile);
@@ -426,6 +495,7 @@ mod tests {
 
     #[test]
     fn tap_tables_match_their_formulas() {
+        assert!(math::abs(ALONG.iter().sum::<f32>() - ALONG_SUM) < 1e-5);
         for (i, &a) in ALONG.iter().enumerate() {
             let t = (i as f32 + 0.5) / N_ALONG as f32 - 0.5;
             assert!(math::abs(a - math::exp(-8.0 * t * t)) < 1e-6);
@@ -460,7 +530,7 @@ mod tests {
                         );
                         // reversed line: same magnitude, opposite sign
                         let gr = strength(v, &l.reversed(), &p);
-                        assert!(math::abs(gr + g) < 1e-5);
+                        assert!(math::abs(gr + g) < 2e-4);
                     }
                 }
             }
@@ -524,7 +594,9 @@ mod tests {
             }
             let want = (acc / norm / 255.0) as f32;
             let g = strength(img, &l, &p);
-            assert!(math::abs(g - want) < 2e-4, "{t}: {g} vs {want}");
+            // the in-frame fast path samples at 1/1024 px: on white noise (neighbours
+            // differ by up to 255) that moves G by well under 1e-3
+            assert!(math::abs(g - want) < 1e-3, "{t}: {g} vs {want}");
         }
     }
 

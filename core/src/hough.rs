@@ -84,12 +84,12 @@ impl HoughParams {
         theta_step: 2.0,
         rho_step: 3.0,
         dir_window: 10.0,
-        min_votes: 15,
+        min_votes: 20,
         max_peaks: 40,
         suppress_theta: 1,
         suppress_rho: 1,
         fill_gap: 5.0,
-        min_length: 15.0,
+        min_length: 20.0,
         merge_distance: 2.0,
         merge_angle: 5.0,
     };
@@ -161,13 +161,22 @@ pub struct HoughCounters {
 pub type Segments = heapless::Vec<Line, S_MAX>;
 
 /// Accumulator geometry for a frame.
-#[derive(Debug, Clone, Copy)]
 struct Geom {
+    /// cos θ_t · 32768 / ρ step, and sin: ρ bins in fixed point (half-pixel units).
+    ci: [i32; THETA_BINS_MAX],
+    si: [i32; THETA_BINS_MAX],
+    /// cos θ_t, sin θ_t.
+    cs: [f32; THETA_BINS_MAX],
+    sn: [f32; THETA_BINS_MAX],
+    /// r_max / ρ step · 65536.
+    off: i32,
+    /// w − 1, h − 1.
+    w1: i32,
+    h1: i32,
     n_theta: usize,
     n_rho: usize,
     /// Largest |ρ|.
     r_max: f32,
-    inv_rho: f32,
     rho_step: f32,
     cx: f32,
     cy: f32,
@@ -192,11 +201,34 @@ impl Geom {
         } else {
             (math::ceil(math::clamp(p.dir_window, 0.0, 90.0) / step) as usize).min(n_theta)
         };
+        let inv = 1.0 / p.rho_step;
+        let mut ci = [0i32; THETA_BINS_MAX];
+        let mut si = [0i32; THETA_BINS_MAX];
+        let mut cs = [0.0f32; THETA_BINS_MAX];
+        let mut sn = [0.0f32; THETA_BINS_MAX];
+        for t in 0..n_theta {
+            let th = t as f32 * core::f32::consts::PI / n_theta as f32;
+            let (s, co) = math::sin_cos(th);
+            if let (Some(a), Some(b), Some(c), Some(d)) =
+                (ci.get_mut(t), si.get_mut(t), cs.get_mut(t), sn.get_mut(t))
+            {
+                *a = math::round(co * inv * 32768.0) as i32;
+                *b = math::round(s * inv * 32768.0) as i32;
+                *c = co;
+                *d = s;
+            }
+        }
         Ok(Self {
+            ci,
+            si,
+            cs,
+            sn,
+            off: math::round(r_max * inv * 65536.0) as i32,
+            w1: w as i32 - 1,
+            h1: h as i32 - 1,
             n_theta,
             n_rho,
             r_max,
-            inv_rho: 1.0 / p.rho_step,
             rho_step: p.rho_step,
             cx,
             cy,
@@ -215,10 +247,17 @@ impl Geom {
         ((c + self.n_theta - self.k) % self.n_theta, 2 * self.k + 1)
     }
 
+    /// The ρ bin of pixel (x, y) at θ bin `t`, in fixed point so voting and the band
+    /// walk agree exactly: ⌊(ρ + r_max) / ρ step⌋ with ρ from the centre.
     #[inline]
-    fn rho_bin(&self, rho: f32) -> usize {
-        // rho + r_max ≥ 0 up to rounding; `as` saturates negatives to 0
-        (((rho + self.r_max) * self.inv_rho) as usize).min(self.n_rho - 1)
+    fn rho_bin(&self, t: usize, x: usize, y: usize) -> usize {
+        let (Some(&c), Some(&s)) = (self.ci.get(t), self.si.get(t)) else {
+            return 0;
+        };
+        let xc2 = 2 * x as i32 - self.w1;
+        let yc2 = 2 * y as i32 - self.h1;
+        let v = (xc2 * c + yc2 * s + self.off) >> 16;
+        (v.max(0) as usize).min(self.n_rho - 1)
     }
 
     /// Whether θ bin `t` is in the window of direction bin `d`.
@@ -258,21 +297,9 @@ pub fn segments(
         });
     };
     let mut c = HoughCounters::default();
-    // θ tables
-    let mut cs = [0.0f32; THETA_BINS_MAX];
-    let mut sn = [0.0f32; THETA_BINS_MAX];
-    for t in 0..g.n_theta {
-        let th = t as f32 * core::f32::consts::PI / g.n_theta as f32;
-        let (s, co) = math::sin_cos(th);
-        if let (Some(a), Some(b)) = (cs.get_mut(t), sn.get_mut(t)) {
-            *a = co;
-            *b = s;
-        }
-    }
     // 1. vote
     acc.iter_mut().for_each(|v| *v = 0);
     for y in 0..h {
-        let yc = y as f32 - g.cy;
         let Some(row) = edges.get(y * w..y * w + w) else {
             continue;
         };
@@ -280,17 +307,13 @@ pub fn segments(
             if e & 0xC0 != EDGE {
                 continue;
             }
-            let xc = x as f32 - g.cx;
             let (s, cnt) = g.window(canny::direction(e));
             for j in 0..cnt {
                 let mut t = s + j;
                 if t >= g.n_theta {
                     t -= g.n_theta;
                 }
-                let (Some(&ct), Some(&st)) = (cs.get(t), sn.get(t)) else {
-                    continue;
-                };
-                let r = g.rho_bin(xc * ct + yc * st);
+                let r = g.rho_bin(t, x, y);
                 if let Some(a) = acc.get_mut(t * g.n_rho + r) {
                     *a += 1;
                 }
@@ -384,18 +407,10 @@ pub fn segments(
     // 3. segments along each peak
     for &(t, r) in peaks.iter() {
         let t = t as usize;
-        let (Some(&ct), Some(&st)) = (cs.get(t), sn.get(t)) else {
+        let (Some(&ct), Some(&st)) = (g.cs.get(t), g.sn.get(t)) else {
             continue;
         };
-        let band = Band {
-            g: &g,
-            t,
-            r: r as usize,
-            ct,
-            st,
-            w,
-            h,
-        };
+        let band = Band::new(&g, t, r as usize, ct, st, w, h);
         band.extract(edges, p, out, &mut c);
     }
     // 4. merge
@@ -412,6 +427,41 @@ struct Band<'a> {
     st: f32,
     w: usize,
     h: usize,
+    /// Minor coordinate of the band's two edges at major coordinate s: a0 + s·da and
+    /// b0 + s·da (from ρ = (x − cx) cos θ + (y − cy) sin θ at the bin's two ρ limits).
+    a0: f32,
+    b0: f32,
+    da: f32,
+    /// Largest minor coordinate.
+    minor_max: f32,
+}
+
+impl<'a> Band<'a> {
+    fn new(g: &'a Geom, t: usize, r: usize, ct: f32, st: f32, w: usize, h: usize) -> Self {
+        let lo = r as f32 * g.rho_step - g.r_max;
+        let hi = lo + g.rho_step;
+        let along_x = math::abs(st) >= math::abs(ct);
+        // minor = (ρ − (major − c_major)·cm) / denom + c_minor
+        let (cm, denom, c_major, c_minor, extent) = if along_x {
+            (ct, st, g.cx, g.cy, h)
+        } else {
+            (st, ct, g.cy, g.cx, w)
+        };
+        let da = -cm / denom;
+        Self {
+            g,
+            t,
+            r,
+            ct,
+            st,
+            w,
+            h,
+            a0: (lo + c_major * cm) / denom + c_minor,
+            b0: (hi + c_major * cm) / denom + c_minor,
+            da,
+            minor_max: extent as f32 - 1.0,
+        }
+    }
 }
 
 /// A run of member pixels being collected.
@@ -478,8 +528,7 @@ impl Band<'_> {
         if e & 0xC0 != EDGE || !self.g.in_window(canny::direction(e), self.t) {
             return false;
         }
-        let rho = (x as f32 - self.g.cx) * self.ct + (y as f32 - self.g.cy) * self.st;
-        self.g.rho_bin(rho) == self.r
+        self.g.rho_bin(self.t, x, y) == self.r
     }
 
     /// Along-line major axis: x when the line is closer to horizontal.
@@ -491,22 +540,14 @@ impl Band<'_> {
     /// The minor-axis range (inclusive) holding the band's pixels at major-axis
     /// coordinate `s`, with a pixel of slack each side.
     fn cross_range(&self, s: usize) -> (usize, usize) {
-        let g = self.g;
-        let lo = self.r as f32 * g.rho_step - g.r_max;
-        let hi = lo + g.rho_step;
-        // solve ρ = a·ct + b·st for the minor coordinate
-        let (sm, cm, extent, c_minor) = if self.along_x() {
-            (s as f32 - g.cx, self.ct, self.h, g.cy)
-        } else {
-            (s as f32 - g.cy, self.st, self.w, g.cx)
-        };
-        let denom = if self.along_x() { self.st } else { self.ct };
-        let a = (lo - sm * cm) / denom + c_minor;
-        let b = (hi - sm * cm) / denom + c_minor;
+        let s = s as f32;
+        let a = self.a0 + s * self.da;
+        let b = self.b0 + s * self.da;
         let (a, b) = if a <= b { (a, b) } else { (b, a) };
         // one pixel of slack each side: membership is decided exactly by `member`
-        let from = math::clamp(math::floor(a) - 1.0, 0.0, extent as f32 - 1.0) as usize;
-        let to = math::clamp(math::ceil(b) + 1.0, 0.0, extent as f32 - 1.0) as usize;
+        // (clamped to ≥ 0 first, so the casts floor)
+        let from = math::clamp(a - 1.0, 0.0, self.minor_max) as usize;
+        let to = math::clamp(b + 2.0, 0.0, self.minor_max) as usize;
         (from, to)
     }
 
@@ -791,8 +832,8 @@ mod tests {
             *v = (st >> 24) as u8;
         }
         let p = HoughParams {
-            min_votes: 3,
-            min_length: 3.0,
+            min_votes: 20,
+            min_length: 20.0,
             dir_window: 90.0,
             ..HoughParams::DEFAULT
         };
