@@ -167,14 +167,16 @@ pub struct CannyStats {
 }
 
 /// `u32` scratch words [`canny`] needs for a `w`×`h` frame: w·h for the smoothed image
-/// (later the magnitudes, then the hysteresis stack) plus room for the row buffers,
-/// at least half a frame: 1.5·w·h for any frame taller than 41 rows.
+/// (later the magnitudes, then the hysteresis stack) plus room for the row buffers and
+/// two small histograms, at least half a frame: exactly 1.5·w·h for every preset.
 pub const fn scratch_words(w: usize, h: usize) -> usize {
     let n = w * h;
     let half = n.div_ceil(2);
     let ring = (R_MAX + 1) * w;
     let row = w + 2 * R_MAX;
+    let grad = 4 * w + 512;
     let b = if ring > row { ring } else { row };
+    let b = if grad > b { grad } else { b };
     n + if b > half { b } else { half }
 }
 
@@ -401,7 +403,7 @@ fn gradient(
     sec: &mut [u8],
     w: usize,
     h: usize,
-    mut hist: Option<&mut [u32; 256]>,
+    mut hist: Option<&mut [u32]>,
 ) -> f32 {
     let mut max_bits = 0u32;
     let (ring, rest) = b.split_at_mut((2 * w).min(b.len()));
@@ -489,7 +491,7 @@ fn gradient(
 /// `not_edges`·n, + 1) / 64 · max. That bin is the bin of the r-th smallest magnitude,
 /// r = ⌊not_edges·n⌋ + 1, found exactly by a radix select on the f32 bits (`hist` holds
 /// the exponents' counts) with at most two more passes.
-fn auto_high(mags: &[u32], hist: &[u32; 256], max: f32, not_edges: f32) -> f32 {
+fn auto_high(mags: &[u32], hist: &[u32], h2: &mut [u32], max: f32, not_edges: f32) -> f32 {
     let n = mags.len();
     if n == 0 || max.is_nan() || max <= 0.0 {
         return f32::INFINITY;
@@ -508,7 +510,7 @@ fn auto_high(mags: &[u32], hist: &[u32; 256], max: f32, not_edges: f32) -> f32 {
     }
     let r1 = rank - cum;
     // level 2: the next 8 bits inside that bucket
-    let mut h2 = [0u32; 256];
+    h2.iter_mut().for_each(|c| *c = 0);
     for &v in mags {
         if (v >> 23) as usize == e {
             if let Some(c) = h2.get_mut(((v >> 15) & 0xFF) as usize) {
@@ -661,12 +663,16 @@ pub fn canny(
     // 1. smooth
     smooth(img, w, h, sigma, a, b);
     // 2. gradient magnitudes (f32, in place of the smoothed image) and sector bytes
-    let mut hist = [0u32; 256];
-    let max_magnitude = gradient(a, b, edges, w, h, params.auto.then_some(&mut hist));
+    // region b: ring and gx, gy rows (4·w words), then the two 256-bin histograms
+    let (b, hists) = b.split_at_mut((4 * w).min(b.len()));
+    let (hist, h2) = hists.split_at_mut(256.min(hists.len()));
+    let h2 = h2.get_mut(..256).unwrap_or(&mut []);
+    hist.iter_mut().for_each(|c| *c = 0);
+    let max_magnitude = gradient(a, b, edges, w, h, params.auto.then_some(&mut *hist));
     let mags: &[u32] = a;
     // 3. thresholds
     let (low, high) = if params.auto {
-        let high = auto_high(mags, &hist, max_magnitude, params.not_edges);
+        let high = auto_high(mags, hist, h2, max_magnitude, params.not_edges);
         (params.ratio * high, high)
     } else {
         (params.low, params.high)

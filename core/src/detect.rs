@@ -541,17 +541,17 @@ mod tests {
 
     #[test]
     fn more_qualifying_lines_than_capacity_keep_the_strongest() {
-        // 8 rows of 10 bars (20x10 px, contrast rising bar by bar): 16 horizontal lines
-        // of 10 segments each, well over the segment and detection capacities
+        // 8 rows of 8 bars (30x10 px, contrast rising bar by bar): 16 horizontal lines
+        // of 8 segments each, well over the detection capacity
         const WW: usize = 340;
         const HH: usize = 185;
         let mut px = [20u8; WW * HH];
         for y in 0..HH {
             for x in 0..WW {
-                let (bx, by) = (x.wrapping_sub(15) / 32, y.wrapping_sub(6) / 22);
-                let (ix, iy) = (x.wrapping_sub(15) % 32, y.wrapping_sub(6) % 22);
-                if bx < 10 && by < 8 && ix < 22 && iy < 10 {
-                    px[y * WW + x] = 40 + (by * 10 + bx) as u8;
+                let (bx, by) = (x.wrapping_sub(10) / 40, y.wrapping_sub(6) / 22);
+                let (ix, iy) = (x.wrapping_sub(10) % 40, y.wrapping_sub(6) % 22);
+                if bx < 8 && by < 8 && ix < 30 && iy < 10 {
+                    px[y * WW + x] = 40 + (by * 8 + bx) as u8;
                 }
             }
         }

@@ -119,7 +119,7 @@ pub enum HoughError {
         /// Bytes given.
         given: usize,
     },
-    /// θ or ρ step out of range.
+    /// θ or ρ step out of range (or more than 1024 ρ bins).
     BadBins,
 }
 
@@ -160,14 +160,12 @@ pub struct HoughCounters {
 /// The frame's segments (unoriented: the Gabor stage orients them).
 pub type Segments = heapless::Vec<Line, S_MAX>;
 
-/// Accumulator geometry for a frame.
-struct Geom {
-    /// cos θ_t · 32768 / ρ step, and sin: ρ bins in fixed point (half-pixel units).
-    ci: [i32; THETA_BINS_MAX],
-    si: [i32; THETA_BINS_MAX],
-    /// cos θ_t, sin θ_t.
-    cs: [f32; THETA_BINS_MAX],
-    sn: [f32; THETA_BINS_MAX],
+/// Accumulator geometry for a frame; the θ tables live in the word scratch (the core's
+/// stack budget is small).
+struct Geom<'a> {
+    /// Per θ bin t: [cos θ_t · 32768 / ρ step, sin … (i32 bits): ρ bins in fixed point,
+    /// half-pixel units; cos θ_t, sin θ_t (f32 bits)], 4 words.
+    tab: &'a [u32],
     /// r_max / ρ step · 65536.
     off: i32,
     /// w − 1, h − 1.
@@ -184,17 +182,28 @@ struct Geom {
     k: usize,
 }
 
-impl Geom {
-    fn new(w: usize, h: usize, p: &HoughParams) -> Result<Self, HoughError> {
-        if !(p.theta_step >= 0.5 && p.theta_step <= 45.0 && p.rho_step >= 0.5 && p.rho_step <= 64.0)
-        {
-            return Err(HoughError::BadBins);
-        }
-        let n_theta = ((180.0 / p.theta_step + 0.5) as usize).clamp(1, THETA_BINS_MAX);
+/// (θ bins, ρ bins) for a frame, or `BadBins`.
+fn dims(w: usize, h: usize, p: &HoughParams) -> Result<(usize, usize), HoughError> {
+    if !(p.theta_step >= 0.5 && p.theta_step <= 45.0 && p.rho_step >= 0.5 && p.rho_step <= 64.0) {
+        return Err(HoughError::BadBins);
+    }
+    let n_theta = ((180.0 / p.theta_step + 0.5) as usize).clamp(1, THETA_BINS_MAX);
+    let r_max = math::hypot((w as f32 - 1.0) * 0.5, (h as f32 - 1.0) * 0.5);
+    let n_rho = (2.0 * r_max / p.rho_step) as usize + 1;
+    // peak candidates pack ρ bins in 10 bits
+    if n_rho > 1024 {
+        return Err(HoughError::BadBins);
+    }
+    Ok((n_theta, n_rho))
+}
+
+impl<'a> Geom<'a> {
+    /// Fills `tab` (4 words per θ bin) and describes the accumulator.
+    fn new(w: usize, h: usize, p: &HoughParams, tab: &'a mut [u32]) -> Self {
+        let (n_theta, n_rho) = dims(w, h, p).unwrap_or((1, 1));
         let cx = (w as f32 - 1.0) * 0.5;
         let cy = (h as f32 - 1.0) * 0.5;
         let r_max = math::hypot(cx, cy);
-        let n_rho = (2.0 * r_max / p.rho_step) as usize + 1;
         let step = 180.0 / n_theta as f32;
         let k = if p.dir_window >= 90.0 {
             n_theta
@@ -202,27 +211,16 @@ impl Geom {
             (math::ceil(math::clamp(p.dir_window, 0.0, 90.0) / step) as usize).min(n_theta)
         };
         let inv = 1.0 / p.rho_step;
-        let mut ci = [0i32; THETA_BINS_MAX];
-        let mut si = [0i32; THETA_BINS_MAX];
-        let mut cs = [0.0f32; THETA_BINS_MAX];
-        let mut sn = [0.0f32; THETA_BINS_MAX];
-        for t in 0..n_theta {
+        for (t, e) in tab.chunks_exact_mut(4).take(n_theta).enumerate() {
             let th = t as f32 * core::f32::consts::PI / n_theta as f32;
             let (s, co) = math::sin_cos(th);
-            if let (Some(a), Some(b), Some(c), Some(d)) =
-                (ci.get_mut(t), si.get_mut(t), cs.get_mut(t), sn.get_mut(t))
-            {
-                *a = math::round(co * inv * 32768.0) as i32;
-                *b = math::round(s * inv * 32768.0) as i32;
-                *c = co;
-                *d = s;
-            }
+            e[0] = (math::round(co * inv * 32768.0) as i32) as u32;
+            e[1] = (math::round(s * inv * 32768.0) as i32) as u32;
+            e[2] = co.to_bits();
+            e[3] = s.to_bits();
         }
-        Ok(Self {
-            ci,
-            si,
-            cs,
-            sn,
+        Self {
+            tab,
             off: math::round(r_max * inv * 65536.0) as i32,
             w1: w as i32 - 1,
             h1: h as i32 - 1,
@@ -233,7 +231,16 @@ impl Geom {
             cx,
             cy,
             k,
-        })
+        }
+    }
+
+    /// (cos θ_t, sin θ_t).
+    #[inline]
+    fn cos_sin(&self, t: usize) -> (f32, f32) {
+        match self.tab.get(4 * t..4 * t + 4) {
+            Some(e) => (f32::from_bits(e[2]), f32::from_bits(e[3])),
+            None => (1.0, 0.0),
+        }
     }
 
     /// The bins a pixel of direction bin `d` votes for: (first θ index, count).
@@ -251,8 +258,9 @@ impl Geom {
     /// walk agree exactly: ⌊(ρ + r_max) / ρ step⌋ with ρ from the centre.
     #[inline]
     fn rho_bin(&self, t: usize, x: usize, y: usize) -> usize {
-        let (Some(&c), Some(&s)) = (self.ci.get(t), self.si.get(t)) else {
-            return 0;
+        let (c, s) = match self.tab.get(4 * t..4 * t + 2) {
+            Some(e) => (e[0] as i32, e[1] as i32),
+            None => return 0,
         };
         let xc2 = 2 * x as i32 - self.w1;
         let yc2 = 2 * y as i32 - self.h1;
@@ -266,6 +274,18 @@ impl Geom {
         let (s, n) = self.window(d);
         (t + self.n_theta - s) % self.n_theta < n
     }
+}
+
+/// A peak candidate as one sortable word: votes (13 bits, saturating), θ bin (9 bits),
+/// ρ bin (10 bits). Descending order is strongest first, ties by θ then ρ.
+#[inline]
+fn pack(votes: u32, t: usize, r: usize) -> u32 {
+    (votes.min(0x1FFF) << 19) | ((t as u32 & 0x1FF) << 10) | (r as u32 & 0x3FF)
+}
+
+#[inline]
+fn unpack(p: u32) -> (u32, usize, usize) {
+    (p >> 19, ((p >> 10) & 0x1FF) as usize, (p & 0x3FF) as usize)
 }
 
 /// Extracts line segments from `edges` (the [`crate::canny`] byte map of a `w`×`h`
@@ -288,14 +308,20 @@ pub fn segments(
             given: edges.len(),
         });
     }
-    let g = Geom::new(w, h, p)?;
-    let cells = g.n_theta * g.n_rho;
-    let Some(acc) = words.get_mut(..cells) else {
+    let (n_theta, n_rho) = dims(w, h, p)?;
+    let cells = n_theta * n_rho;
+    // accumulator | θ tables | peak candidates
+    let need = cells + 4 * n_theta + C_MAX;
+    if words.len() < need {
         return Err(HoughError::AccumulatorTooLarge {
-            needed: cells,
+            needed: need,
             given: words.len(),
         });
-    };
+    }
+    let (acc, rest) = words.split_at_mut(cells);
+    let (tab, rest) = rest.split_at_mut(4 * n_theta);
+    let cand = rest.get_mut(..C_MAX).unwrap_or(&mut []);
+    let g = Geom::new(w, h, p, tab);
     let mut c = HoughCounters::default();
     // 1. vote
     acc.iter_mut().for_each(|v| *v = 0);
@@ -322,7 +348,7 @@ pub fn segments(
         }
     }
     // 2. peaks
-    let mut cand: heapless::Vec<(u32, u16, u16), C_MAX> = heapless::Vec::new();
+    let mut n_cand = 0usize;
     let mut bar = p.min_votes.max(1);
     let at = |acc: &[u32], t: isize, r: isize| -> u32 {
         // θ wraps with ρ mirrored
@@ -359,28 +385,34 @@ pub fn segments(
             if !is_max {
                 continue;
             }
-            if cand.is_full() {
+            if n_cand >= cand.len() {
                 // keep the stronger half, raise the bar
+                let cand = cand.get_mut(..n_cand).unwrap_or(&mut []);
                 cand.sort_unstable_by(|a, b| b.cmp(a));
-                let keep = C_MAX / 2;
-                c.candidates_dropped = c
-                    .candidates_dropped
-                    .saturating_add((cand.len() - keep) as u32);
-                cand.truncate(keep);
-                bar = cand.last().map_or(bar, |l| l.0.saturating_add(1)).max(bar);
+                let keep = cand.len() / 2;
+                c.candidates_dropped = c.candidates_dropped.saturating_add((n_cand - keep) as u32);
+                n_cand = keep;
+                let last = keep.checked_sub(1).and_then(|i| cand.get(i)).copied();
+                bar = last.map_or(bar, |l| unpack(l).0.saturating_add(1)).max(bar);
                 if v < bar {
                     c.candidates_dropped = c.candidates_dropped.saturating_add(1);
                     continue;
                 }
             }
-            let _ = cand.push((v, t as u16, r as u16));
+            if let Some(slot) = cand.get_mut(n_cand) {
+                *slot = pack(v, t, r);
+                n_cand += 1;
+            }
         }
     }
+    let cand = cand.get_mut(..n_cand).unwrap_or(&mut []);
     cand.sort_unstable_by(|a, b| b.cmp(a));
     let mut peaks: heapless::Vec<(u16, u16), P_MAX> = heapless::Vec::new();
     let cap = p.max_peaks.min(P_MAX);
     let (st, sr) = (p.suppress_theta as isize, p.suppress_rho as isize);
-    for &(_, t, r) in cand.iter() {
+    for &packed in cand.iter() {
+        let (_, t, r) = unpack(packed);
+        let (t, r) = (t as u16, r as u16);
         let suppressed = peaks.iter().any(|&(pt, pr)| {
             let mut dt = t as isize - pt as isize;
             let mut rr = r as isize;
@@ -407,9 +439,7 @@ pub fn segments(
     // 3. segments along each peak
     for &(t, r) in peaks.iter() {
         let t = t as usize;
-        let (Some(&ct), Some(&st)) = (g.cs.get(t), g.sn.get(t)) else {
-            continue;
-        };
+        let (ct, st) = g.cos_sin(t);
         let band = Band::new(&g, t, r as usize, ct, st, w, h);
         band.extract(edges, p, out, &mut c);
     }
@@ -420,7 +450,7 @@ pub fn segments(
 
 /// The pixels whose vote for θ bin `t` fell in ρ bin `r`.
 struct Band<'a> {
-    g: &'a Geom,
+    g: &'a Geom<'a>,
     t: usize,
     r: usize,
     ct: f32,
@@ -437,7 +467,7 @@ struct Band<'a> {
 }
 
 impl<'a> Band<'a> {
-    fn new(g: &'a Geom, t: usize, r: usize, ct: f32, st: f32, w: usize, h: usize) -> Self {
+    fn new(g: &'a Geom<'a>, t: usize, r: usize, ct: f32, st: f32, w: usize, h: usize) -> Self {
         let lo = r as f32 * g.rho_step - g.r_max;
         let hi = lo + g.rho_step;
         let along_x = math::abs(st) >= math::abs(ct);
