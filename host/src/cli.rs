@@ -28,6 +28,8 @@ pub enum Command {
     Sweep(crate::sweep::SweepArgs),
     /// Write a synthetic clip with exact ground truth.
     Synth(crate::synth::SynthArgs),
+    /// Score every synthetic scenario and the thesis's sweeps into a Markdown report.
+    Report(crate::sweep::ReportArgs),
     /// Print or check configuration files.
     Config(crate::config::ConfigArgs),
     /// Re-run a recorded run and check its tracks come out byte-identical.
@@ -62,6 +64,7 @@ pub fn main_with(cli: Cli) -> i32 {
         Command::Eval(a) => crate::eval::main(a),
         Command::Sweep(a) => crate::sweep::main(a),
         Command::Synth(a) => crate::synth::main(a),
+        Command::Report(a) => crate::sweep::report_main(a),
         Command::Config(a) => crate::config::main(a),
         Command::Replay(a) => crate::replay::main(a),
         Command::Bench(a) => crate::bench::main(a),
