@@ -1735,6 +1735,55 @@ mod tests {
     }
 
     #[test]
+    fn demo_fixture_has_the_layout_demo_reads_and_matches_the_generator() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/demo");
+        let count = |d: &str| {
+            std::fs::read_dir(dir.join(d))
+                .unwrap()
+                .filter(|e| {
+                    e.as_ref()
+                        .unwrap()
+                        .path()
+                        .extension()
+                        .is_some_and(|x| x == "png")
+                })
+                .count()
+        };
+        assert_eq!(count("frames"), 200);
+        assert_eq!(count("background"), 60);
+        let truth = crate::eval::read_truth(&dir.join("truth.csv")).unwrap();
+        assert_eq!(truth.frames.len(), 20);
+        let motion = std::fs::read_to_string(dir.join("motion_truth.csv")).unwrap();
+        assert_eq!(motion.lines().count(), 201);
+        // the committed frames are what the README's command makes (first frames only,
+        // to keep the test short: the streams are sequential, so a prefix must match)
+        let p = SynthParams {
+            frames: 11,
+            background_frames: 2,
+            seed: 1,
+            ..SynthParams::scenario(ScenarioName::Inspection)
+        };
+        let clip = generate(&p).unwrap();
+        for k in [0usize, 10] {
+            let img = image::open(dir.join(format!("frames/{k:06}.png")))
+                .unwrap()
+                .to_luma8();
+            assert!(
+                img.as_raw() == &clip.frames[k],
+                "frame {k} differs: regenerate fixtures/demo"
+            );
+        }
+        let img = image::open(dir.join("background/000001.png"))
+            .unwrap()
+            .to_luma8();
+        assert!(img.as_raw() == &clip.background[1]);
+        let mine = truth_csv(&clip);
+        let head: Vec<&str> = mine.lines().take(5).collect();
+        let committed = std::fs::read_to_string(dir.join("truth.csv")).unwrap();
+        assert_eq!(head, committed.lines().take(5).collect::<Vec<_>>());
+    }
+
+    #[test]
     fn y4m_header_says_mono() {
         assert_eq!(
             y4m_header(340, 185),
