@@ -374,7 +374,25 @@ pub fn performance_curve(path: &Path, title: &str, curves: &[Curve]) -> Result<(
             if pts.len() > 1 {
                 d.line(&pts, col, 2);
             }
-            for (q, &pp) in c.points.iter().zip(&pts) {
+            // consecutive points drawn on the same spot share one label "first–last"
+            let mut labels: Vec<Option<String>> = vec![None; pts.len()];
+            let mut k = 0;
+            while k < pts.len() {
+                let mut e = k;
+                while e + 1 < pts.len()
+                    && (pts[e + 1].0 - pts[k].0).abs() <= 3
+                    && (pts[e + 1].1 - pts[k].1).abs() <= 3
+                {
+                    e += 1;
+                }
+                labels[k] = Some(if e > k {
+                    format!("{}-{}", c.points[k].label, c.points[e].label)
+                } else {
+                    c.points[k].label.clone()
+                });
+                k = e + 1;
+            }
+            for ((q, &pp), lab) in c.points.iter().zip(&pts).zip(&labels) {
                 if q.fp_ci > 0.0 {
                     d.line(
                         &[p.px(q.fp - q.fp_ci, q.fn_), p.px(q.fp + q.fp_ci, q.fn_)],
@@ -390,7 +408,9 @@ pub fn performance_curve(path: &Path, title: &str, curves: &[Curve]) -> Result<(
                     );
                 }
                 d.circle(pp, 4, col, true);
-                d.text((pp.0 + 7, pp.1 - 9), &q.label, col, Align::Left, false);
+                if let Some(lab) = lab {
+                    d.text((pp.0 + 7, pp.1 - 9), lab, col, Align::Left, false);
+                }
             }
             let mut name = c.name.clone();
             if let Some(e) = c.equal_error {
