@@ -11,6 +11,7 @@ pub mod geometry;
 pub mod hough;
 pub mod image;
 pub mod ingest;
+pub mod invariants;
 pub mod math;
 pub mod median;
 pub mod param;

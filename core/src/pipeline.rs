@@ -162,6 +162,9 @@ pub struct Counters {
     pub detect: DetectCounters,
     /// Tracker counters.
     pub track: TrackCounters,
+    /// Frames whose output broke a rule of [`crate::invariants`] (checked in debug and
+    /// fuzz builds only; always 0 in release builds, see that module).
+    pub invariant_violations: u32,
 }
 
 impl Counters {
@@ -170,6 +173,9 @@ impl Counters {
         self.no_motion = self.no_motion.saturating_add(o.no_motion);
         self.detect.add(&o.detect);
         self.track.add(&o.track);
+        self.invariant_violations = self
+            .invariant_violations
+            .saturating_add(o.invariant_violations);
     }
 }
 
@@ -199,6 +205,7 @@ impl Counters {
         no_motion: 0,
         detect: DetectCounters::ZERO,
         track: TrackCounters::ZERO,
+        invariant_violations: 0,
     };
 }
 
@@ -546,7 +553,9 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
             probe(Stage::Track);
         }
         out.counters = counters;
-        self.totals.add(&counters);
+        #[cfg(any(debug_assertions, fuzzing))]
+        crate::invariants::record(out, &crate::invariants::Bounds::new(W, H));
+        self.totals.add(&out.counters);
         self.prev[..n].copy_from_slice(&self.cur[..n]);
         self.has_prev = true;
         self.frame += 1;
