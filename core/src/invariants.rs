@@ -273,7 +273,7 @@ pub fn check(out: &Output, bounds: &Bounds) -> Result<(), InvariantViolation> {
             rule: "valid must hold exactly when no reason is given",
         });
     }
-    if !(mo.map.det() > 0.0) {
+    if mo.map.det().partial_cmp(&0.0) != Some(core::cmp::Ordering::Greater) {
         return Err(InvariantViolation::Motion {
             rule: "the map must preserve orientation (det > 0)",
         });
