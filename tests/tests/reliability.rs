@@ -328,3 +328,36 @@ fn huge_but_finite_coordinates_score_without_nan() {
         assert!(r.is_finite(), "{sc:?}");
     }
 }
+
+// ---------------------------------------------------------------------------------
+// Y4M streams (the host's reader; its command-line messages are tested in
+// host/tests/errors.rs)
+
+fn y4m_frames(bytes: &[u8]) -> Result<usize, String> {
+    use snowline::input::{FrameSource, Y4mReader};
+    let mut r = Y4mReader::new(std::io::Cursor::new(bytes.to_vec()), "dive.y4m");
+    let mut n = 0;
+    while let Some(f) = r.next_frame().map_err(|e| e.to_string())? {
+        assert_eq!(f.data.len(), f.width * f.height);
+        n += 1;
+    }
+    Ok(n)
+}
+
+#[test]
+fn y4m_header_announcing_a_huge_frame_with_no_data_is_a_truncation_error() {
+    let e = y4m_frames(b"YUV4MPEG2 W16384 H16384 Cmono\nFRAME\nabc").unwrap_err();
+    assert!(e.contains("dive.y4m") && e.contains("truncated"), "{e}");
+    let e = y4m_frames(b"YUV4MPEG2 W16385 H8 Cmono\n").unwrap_err();
+    assert!(e.contains("width") && e.contains("16384"), "{e}");
+}
+
+#[test]
+fn y4m_with_garbage_between_frames_names_the_frame() {
+    let mut v = b"YUV4MPEG2 W8 H8 Cmono\nFRAME\n".to_vec();
+    v.extend_from_slice(&[7u8; 64]);
+    v.extend_from_slice(b"JUNK\n");
+    let e = y4m_frames(&v).unwrap_err();
+    assert!(e.contains("FRAME") && e.contains("frame 1"), "{e}");
+    assert_eq!(y4m_frames(b"YUV4MPEG2 W8 H8 Cmono\n"), Ok(0));
+}
