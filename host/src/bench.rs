@@ -41,6 +41,11 @@ pub struct BenchArgs {
 
 const STAGES: [&str; 5] = ["preprocess", "motion", "detect", "track", "frame"];
 
+/// Prints to stdout; a closed pipe (`snowline bench | head -1`) is not an error.
+fn say(s: String) -> Result<(), CliError> {
+    crate::run::print_stdout(&s)
+}
+
 fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -157,26 +162,26 @@ pub fn main(args: BenchArgs) -> CliResult {
     }
     let ours: Vec<f64> = times.iter_mut().map(|v| median(v)).collect();
     let (w, h) = (frames[0].1, frames[0].2);
-    println!(
-        "snowline bench: {} frames of {w}x{h} from {source}, t = {}, {} background frames",
+    say(format!(
+        "snowline bench: {} frames of {w}x{h} from {source}, t = {}, {} background frames\n",
         args.frames,
         args.t,
         bg.len()
-    );
-    println!(
-        "  mean per frame: {:.1} tracks, {:.1} detections",
+    ))?;
+    say(format!(
+        "  mean per frame: {:.1} tracks, {:.1} detections\n",
         tracks as f64 / (args.frames + warm) as f64,
         dets as f64 / (args.frames + warm) as f64
-    );
+    ))?;
     let theirs = if args.opencv {
         Some(run_opencv(&args, &frames)?)
     } else {
         None
     };
-    println!(
-        "  {:<11} {:>12} {:>14} {:>8}",
+    say(format!(
+        "  {:<11} {:>12} {:>14} {:>8}\n",
         "stage", "core ms", "opencv ms", "ratio"
-    );
+    ))?;
     let mut json = serde_json::Map::new();
     for (i, name) in STAGES.iter().enumerate() {
         let mut o = serde_json::Map::new();
@@ -187,16 +192,16 @@ pub fn main(args: BenchArgs) -> CliResult {
             .and_then(|v| v.as_f64())
         {
             Some(cv) => {
-                println!(
-                    "  {name:<11} {:>12.4} {:>14.3} {:>7.1}x",
+                say(format!(
+                    "  {name:<11} {:>12.4} {:>14.3} {:>7.1}x\n",
                     ours[i],
                     cv,
                     cv / ours[i]
-                );
+                ))?;
                 o.insert("opencv_ms".into(), cv.into());
                 o.insert("speedup".into(), (cv / ours[i]).into());
             }
-            None => println!("  {name:<11} {:>12.4}", ours[i]),
+            None => say(format!("  {name:<11} {:>12.4}\n", ours[i]))?,
         }
         json.insert((*name).into(), o.into());
     }

@@ -792,7 +792,8 @@ pub fn main(args: EvalArgs) -> CliResult {
         )
         .map_err(|e| CliError(format!("writing {}: {e}", p.display())))?;
     }
-    println!("{}", serde_json::to_string(&score)?);
+    // a closed stdout (`snowline eval … | head -c0`) is not an error
+    crate::run::print_stdout(&format!("{}\n", serde_json::to_string(&score)?))?;
     Ok(0)
 }
 

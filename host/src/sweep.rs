@@ -724,7 +724,8 @@ pub fn main(args: SweepArgs) -> CliResult {
             None => eprintln!("  {sys}: FP and FN do not cross over these values"),
         }
     }
-    print!("{}", curve_csv(&r));
+    // a closed stdout (`snowline sweep … | head`) is not an error
+    crate::run::print_stdout(&curve_csv(&r))?;
     Ok(0)
 }
 

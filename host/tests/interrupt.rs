@@ -124,3 +124,53 @@ fn closed_stdout_is_not_a_panic() {
         assert_ne!(o.status.code(), Some(101), "{args:?}: {e}");
     }
 }
+
+/// Runs `snowline ARGS` with its stdout closed before it writes; it must not panic and
+/// must exit 0 (its result went nowhere, but nothing failed).
+fn closed_stdout_exits_zero(args: &[&str]) {
+    let mut c = snowline()
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(c.stdout.take());
+    let o = c.wait_with_output().unwrap();
+    let e = stderr(&o);
+    assert!(!e.contains("panicked"), "{args:?}: {e}");
+    assert_eq!(o.status.code(), Some(0), "{args:?}: {e}");
+}
+
+#[test]
+fn closed_stdout_during_eval_and_sweep_is_not_a_panic() {
+    let fx = Fixture::new(12);
+    std::fs::write(
+        fx.path("truth.csv"),
+        "frame,x1,y1,x2,y2\n0,10,10,80,12\n10,10,10,80,12\n",
+    )
+    .unwrap();
+    std::fs::write(
+        fx.path("tracks.csv"),
+        "frame,track_id,x1,y1,x2,y2,strength\n0,1,10,11,80,12,0.5\n",
+    )
+    .unwrap();
+    closed_stdout_exits_zero(&[
+        "eval",
+        "--truth",
+        &fx.s("truth.csv"),
+        "--lines",
+        &fx.s("tracks.csv"),
+    ]);
+    closed_stdout_exits_zero(&[
+        "sweep",
+        &fx.s("frames"),
+        "--truth",
+        &fx.s("truth.csv"),
+        "--param",
+        "detect.gamma_detect=0.3,0.5",
+        "--seeds",
+        "1",
+        "--out",
+        &fx.s("sweep"),
+    ]);
+}
