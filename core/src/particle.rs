@@ -178,9 +178,23 @@ pub fn log_prior_over_proposal(
     around_det: &Gauss,
     alpha: f32,
 ) -> f32 {
+    let mix = (math::ln(alpha), math::ln(1.0 - alpha));
+    log_ratio(x, parent, det, walk, around_det, mix)
+}
+
+/// [`log_prior_over_proposal`] with `mix` = (ln α, ln(1 − α)) computed once per frame.
+#[inline]
+fn log_ratio(
+    x: &Particle,
+    parent: &Particle,
+    det: &Particle,
+    walk: &Gauss,
+    around_det: &Gauss,
+    mix: (f32, f32),
+) -> f32 {
     let lp = walk.log_density(x, parent);
     let le = around_det.log_density(x, det);
-    let lq = log_add_exp(math::ln(alpha) + le, math::ln(1.0 - alpha) + lp);
+    let lq = log_add_exp(mix.0 + le, mix.1 + lp);
     let r = lp - lq;
     if r.is_finite() {
         r
@@ -400,6 +414,7 @@ impl Filter {
             Some(_) => math::clamp(cfg.alpha, 0.0, 1.0),
             None => 0.0,
         };
+        let mix = (math::ln(alpha), math::ln(1.0 - alpha));
         let walk = Gauss::new(&cfg.walk);
         let around = Gauss::new(&cfg.detection);
         let sig = floor_sigma(cfg.sigma_obs);
@@ -437,7 +452,7 @@ impl Filter {
                     } else {
                         sample_around(parent, &cfg.walk, cfg, rng)
                     };
-                    let r = log_prior_over_proposal(&s, parent, d, &walk, &around, alpha);
+                    let r = log_ratio(&s, parent, d, &walk, &around, mix);
                     (s, r)
                 }
                 _ => (sample_around(parent, &cfg.walk, cfg, rng), 0.0),

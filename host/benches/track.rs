@@ -57,7 +57,40 @@ fn median(runs: usize, mut f: impl FnMut()) -> Duration {
     t[runs / 2]
 }
 
+/// `SNOWLINE_TRACK_STEPS=n`: run only n steps of the warmed 32x30 pool at 340x185 and
+/// exit, for instruction counting under callgrind (the difference of two runs with
+/// different n is the cost of those steps, free of timer noise and of the machine's load):
+/// `SNOWLINE_TRACK_STEPS=20 valgrind --tool=callgrind target/release/deps/track-*`.
+fn steps_only() -> bool {
+    let Some(n) = std::env::var("SNOWLINE_TRACK_STEPS")
+        .ok()
+        .and_then(|s| s.parse::<usize>().ok())
+    else {
+        return false;
+    };
+    let p = TrackParams::DEFAULT;
+    let (px, dets) = scene::bars(340, 185, 16);
+    let img = ImageView::new(&px, 340, 185).unwrap();
+    let mut pool = warmed(img, &dets, &p);
+    let mut out = Tracks::new();
+    for _ in 0..n {
+        pool.step(
+            &GaborScorer { img, params: GP },
+            &STILL,
+            &dets,
+            &p,
+            1,
+            &mut out,
+        );
+    }
+    println!("{n} steps, {} live trackers", pool.len());
+    true
+}
+
 fn main() {
+    if steps_only() {
+        return;
+    }
     let p = TrackParams::DEFAULT;
     let mut c = Criterion::default()
         .configure_from_args()
