@@ -252,11 +252,13 @@ impl Frame {
         );
         let (xlo, xhi) = (line.x1.min(line.x2) - ex, line.x1.max(line.x2) + ex);
         let (ylo, yhi) = (line.y1.min(line.y2) - ey, line.y1.max(line.y2) + ey);
-        // strict margins keep x + 1 and y + 1 inside, and the fixed point small
-        let inside = xlo >= 0.0
-            && ylo >= 0.0
-            && xhi < w as f32 - 1.0
-            && yhi < h as f32 - 1.0
+        // strict margins keep x + 1 and y + 1 inside, and the fixed point small; the
+        // 1/64 px slack absorbs the rounding of the fixed-point walk (≤ 16 steps of
+        // ½/1024 px), which could otherwise step just outside the frame
+        let inside = xlo >= 1.0 / 64.0
+            && ylo >= 1.0 / 64.0
+            && xhi < w as f32 - 1.0 - 1.0 / 64.0
+            && yhi < h as f32 - 1.0 - 1.0 / 64.0
             && w < 1 << 15
             && h < 1 << 15;
         Some(Self {
@@ -325,12 +327,14 @@ fn bilinear_fixed(data: &[u8], w: usize, x: i32, y: i32) -> i32 {
     let (xi, yi) = ((x >> FB) as usize, (y >> FB) as usize);
     let fx = x & ((1 << FB) - 1);
     let fy = y & ((1 << FB) - 1);
-    let i = yi * w + xi;
-    let (a, b) = match data.get(i..i + 2) {
+    // wrapping: a coordinate outside the frame must read 0, never overflow
+    let i = yi.wrapping_mul(w).wrapping_add(xi);
+    let (a, b) = match data.get(i..i.wrapping_add(2)) {
         Some(&[a, b]) => (a as i32, b as i32),
         _ => (0, 0),
     };
-    let (c, d) = match data.get(i + w..i + w + 2) {
+    let j = i.wrapping_add(w);
+    let (c, d) = match data.get(j..j.wrapping_add(2)) {
         Some(&[c, d]) => (c as i32, d as i32),
         _ => (0, 0),
     };
@@ -597,6 +601,39 @@ mod tests {
             // the in-frame fast path samples at 1/1024 px: on white noise (neighbours
             // differ by up to 255) that moves G by well under 1e-3
             assert!(math::abs(g - want) < 1e-3, "{t}: {g} vs {want}");
+        }
+    }
+
+    #[test]
+    fn supports_touching_the_border_never_overflow() {
+        // lines whose support's bounding box starts exactly at the frame's edge: the
+        // fixed-point walk's rounding must not step outside (a panic in debug builds)
+        let p = GaborParams::DEFAULT;
+        let (w, h) = (64usize, 48usize);
+        let px: [u8; 64 * 48] = core::array::from_fn(|i| (i * 37 % 251) as u8);
+        let img = ImageView::new(&px, w, h).unwrap();
+        for k in 0..2000 {
+            let th = k as f32 * 0.0137;
+            let (s, c) = math::sin_cos(th);
+            let len = 10.0 + (k % 23) as f32;
+            let step = math::clamp(p.width_per_length * len, p.min_step, p.max_step);
+            let (ex, ey) = (3.0 * step * math::abs(s), 3.0 * step * math::abs(c));
+            // x1 = min x − ex = 0 and y1 likewise (then the other corners)
+            let (dx, dy) = (len * c, len * s);
+            let x0 = ex + if dx < 0.0 { -dx } else { 0.0 };
+            let y0 = ey + if dy < 0.0 { -dy } else { 0.0 };
+            let corners = [
+                (x0, y0),
+                (w as f32 - 1.0 - ex - x0 - dx + 2.0 * ex, y0),
+                (x0, h as f32 - 1.0 - ey - y0 - dy + 2.0 * ey),
+            ];
+            for (j, &(x, y)) in corners.iter().enumerate() {
+                let nudge = (k % 7) as f32 * 1e-4 * if j == 0 { 1.0 } else { -1.0 };
+                let l = Line::new(x + nudge, y + nudge, x + nudge + dx, y + nudge + dy);
+                let g = strength(img, &l, &p);
+                assert!(g.is_finite());
+                let _ = modified_strength(img, &l, &p);
+            }
         }
     }
 
