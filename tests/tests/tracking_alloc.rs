@@ -118,6 +118,24 @@ fn busy_frame_sized(k: usize, w: usize, h: usize, px: f32, py: f32) -> Vec<u8> {
     f
 }
 
+/// Detector settings under which the busy scene fills every capacity: the scene's bars
+/// are small (edges 8–28 px), so the Hough vote and length minima are lowered below
+/// the detector's defaults (20 votes, 20 px), pinned here so that a change of defaults
+/// cannot quietly stop the capacities from being reached.
+fn busy_detector<
+    const PW: usize,
+    const PH: usize,
+    const PIX: usize,
+    const T: usize,
+    const S: usize,
+>(
+    p: &mut snowline_core::Pipeline<PW, PH, PIX, T, S>,
+    min_length: f64,
+) {
+    p.set("detect", "min_votes", 12.0).unwrap();
+    p.set("detect", "min_length", min_length).unwrap();
+}
+
 #[test]
 fn counting_allocator_sees_an_allocation() {
     let before = allocs();
@@ -173,6 +191,7 @@ fn ten_thousand_pipeline_steps_allocate_nothing_and_keep_a_constant_state() {
         .map(|k| busy_frame_sized(k, w, h, 30.0, 22.0))
         .collect();
     let mut p = snowline::state::boxed(snowline_core::Tiny::new);
+    busy_detector(&mut p, 8.0);
     p.set("track", "min_length", 8.0).unwrap();
     let size = std::mem::size_of_val(&*p);
     let budget = snowline_core::Tiny::BUDGET;
@@ -197,6 +216,7 @@ fn ten_thousand_pipeline_steps_allocate_nothing_and_keep_a_constant_state() {
 fn compact_steps_with_a_full_pool_and_full_detection_lists_allocate_nothing() {
     let frames: Vec<Vec<u8>> = (0..64).map(busy_frame).collect();
     let mut p = snowline::state::boxed(snowline_core::Compact::new);
+    busy_detector(&mut p, 15.0);
     let (allocs, frees, full_lists, max_tracks) = watched_run(&mut p, &frames, (W, H), 300);
     let t = *p.totals();
     println!(
@@ -294,6 +314,7 @@ fn a_step_with_a_full_pool_and_a_full_detection_list_runs_on_a_64_kib_stack() {
 fn a_pipeline_step_with_full_capacities_runs_on_a_64_kib_stack() {
     let frames: Vec<Vec<u8>> = (0..24).map(busy_frame).collect();
     let mut p = snowline::state::boxed(snowline_core::Compact::new);
+    busy_detector(&mut p, 15.0);
     let (full, pool_full) = std::thread::Builder::new()
         .stack_size(64 * 1024)
         .spawn(move || {
