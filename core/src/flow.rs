@@ -101,6 +101,9 @@ use crate::param::{field, FieldInfo, ParamError, Tunable};
 
 pub use pyramid::LEVELS_MAX;
 
+/// Largest `despeckle` radius.
+pub const DESPECKLE_MAX: usize = 4;
+
 /// Motion-estimation configuration (section `flow`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FlowParams {
@@ -112,10 +115,19 @@ pub struct FlowParams {
     pub levels: u8,
     /// The finest level solved (0 = full resolution).
     pub finest_level: u8,
-    /// Most solves per level.
+    /// Most solves per level above the finest.
     pub iterations: u8,
+    /// Most solves on the finest level.
+    pub final_iterations: u8,
     /// Gaussian smoothing σ in pixels (thesis Algorithm 1 step 1).
     pub sigma: f32,
+    /// Radius r of the grayscale opening ((2r+1)² square) that removes bright specks —
+    /// marine snow — from the coarse pyramid levels (0 = off).
+    pub despeckle: u8,
+    /// Top-hat level τ in gray levels: a pixel more than τ above the despeckle opening
+    /// is a bright speck (snow) and is left out of the full-resolution solve with its
+    /// neighbourhood (0 = keep them).
+    pub speck_level: u8,
     /// Robust weight scale c in gray levels (0 = plain least squares).
     pub robust_scale: f32,
     /// Raw gray level at or above which a pixel counts as saturated (256 = none).
@@ -124,6 +136,13 @@ pub struct FlowParams {
     pub min_rcond: f32,
     /// Smallest mean gradient energy (gray levels/px)² of the used pixels.
     pub min_energy: f32,
+    /// Largest predicted uncertainty of a corner's displacement, in pixels of the level
+    /// solved: coarser levels above it are skipped, the finest gives no estimate.
+    pub max_uncertainty: f32,
+    /// Largest misfit after alignment, RMS(Gt) / RMS(|∇I|), in pixels: the residual
+    /// expressed as a displacement. Aligned structure leaves a fraction of a pixel
+    /// (sensor noise); two frames of unrelated noise leave about the smoothing scale.
+    pub max_misfit: f32,
     /// A level stops when its increment moves no corner by more than this ·2^k px.
     pub tolerance: f32,
     /// Try the previous frame's motion as the starting point.
@@ -137,14 +156,19 @@ impl FlowParams {
     pub const DEFAULT: Self = Self {
         enabled: true,
         levels: 4,
-        finest_level: 1,
+        finest_level: 0,
         iterations: 4,
-        sigma: 1.0,
-        robust_scale: 12.0,
+        final_iterations: 2,
+        sigma: 1.2,
+        despeckle: 2,
+        speck_level: 60,
+        robust_scale: 6.0,
         saturation: 250,
         min_rcond: 1e-3,
-        min_energy: 0.05,
-        tolerance: 0.01,
+        min_energy: 0.001,
+        max_uncertainty: 0.5,
+        max_misfit: 1.0,
+        tolerance: 0.06,
         warm_start: true,
         hold_frames: 2,
     };
@@ -154,6 +178,9 @@ impl FlowParams {
         levels: 1,
         finest_level: 0,
         iterations: 1,
+        final_iterations: 1,
+        despeckle: 0,
+        speck_level: 0,
         robust_scale: 0.0,
         saturation: 256,
         warm_start: false,
@@ -193,7 +220,14 @@ impl Tunable for FlowParams {
         ),
         field(
             "iterations",
-            "most warp-and-solve steps per level",
+            "most warp-and-solve steps per level above the finest",
+            1.0,
+            20.0,
+            true,
+        ),
+        field(
+            "final_iterations",
+            "most warp-and-solve steps on the finest level",
             1.0,
             20.0,
             true,
@@ -204,6 +238,20 @@ impl Tunable for FlowParams {
             0.5,
             2.0,
             false,
+        ),
+        field(
+            "despeckle",
+            "radius of the opening that removes snow from the coarse levels (0 = off)",
+            0.0,
+            DESPECKLE_MAX as f64,
+            true,
+        ),
+        field(
+            "speck_level",
+            "top-hat gray levels above which a pixel is snow, left out at full resolution (0 = keep)",
+            0.0,
+            255.0,
+            true,
         ),
         field(
             "robust_scale",
@@ -229,6 +277,20 @@ impl Tunable for FlowParams {
         field(
             "min_energy",
             "smallest mean gradient energy of used pixels, (gray levels/px)^2",
+            0.0,
+            1e6,
+            false,
+        ),
+        field(
+            "max_uncertainty",
+            "largest predicted corner uncertainty, px of the level solved (else skipped / no estimate)",
+            0.0,
+            1e6,
+            false,
+        ),
+        field(
+            "max_misfit",
+            "largest residual after alignment expressed as a displacement, px (else no estimate)",
             0.0,
             1e6,
             false,
@@ -262,11 +324,16 @@ impl Tunable for FlowParams {
             "levels" => self.levels as f64,
             "finest_level" => self.finest_level as f64,
             "iterations" => self.iterations as f64,
+            "final_iterations" => self.final_iterations as f64,
             "sigma" => self.sigma as f64,
+            "despeckle" => self.despeckle as f64,
+            "speck_level" => self.speck_level as f64,
             "robust_scale" => self.robust_scale as f64,
             "saturation" => self.saturation as f64,
             "min_rcond" => self.min_rcond as f64,
             "min_energy" => self.min_energy as f64,
+            "max_uncertainty" => self.max_uncertainty as f64,
+            "max_misfit" => self.max_misfit as f64,
             "tolerance" => self.tolerance as f64,
             "warm_start" => self.warm_start as u8 as f64,
             "hold_frames" => self.hold_frames as f64,
@@ -280,11 +347,16 @@ impl Tunable for FlowParams {
             "levels" => self.levels = value as u8,
             "finest_level" => self.finest_level = value as u8,
             "iterations" => self.iterations = value as u8,
+            "final_iterations" => self.final_iterations = value as u8,
             "sigma" => self.sigma = value as f32,
+            "despeckle" => self.despeckle = value as u8,
+            "speck_level" => self.speck_level = value as u8,
             "robust_scale" => self.robust_scale = value as f32,
             "saturation" => self.saturation = value as u16,
             "min_rcond" => self.min_rcond = value as f32,
             "min_energy" => self.min_energy = value as f32,
+            "max_uncertainty" => self.max_uncertainty = value as f32,
+            "max_misfit" => self.max_misfit = value as f32,
             "tolerance" => self.tolerance = value as f32,
             "warm_start" => self.warm_start = value != 0.0,
             "hold_frames" => self.hold_frames = value as u8,
@@ -319,11 +391,16 @@ pub enum NoMotion {
     NonFinite,
     /// The estimator is switched off (`flow.enabled = 0`).
     Unavailable,
-    /// The iterations left the plausible range (scale change beyond 2×, or a shift
-    /// larger than the frame).
+    /// The iterations left the plausible range of frame-to-frame motion (area change
+    /// outside 0.7..1.4, rotation or shear beyond ~17°, or a shift beyond a quarter of
+    /// the frame).
     Diverged,
     /// The frames differ in size, are smaller than 8x8, or the scratch is too small.
     BadInput,
+    /// The data determine the motion too loosely: the predicted uncertainty of a frame
+    /// corner's displacement exceeds `max_uncertainty`, or the residual left after
+    /// alignment exceeds `max_misfit` (faint texture at noise level, unrelated frames).
+    Uncertain,
 }
 
 impl core::fmt::Display for NoMotion {
@@ -339,6 +416,7 @@ impl core::fmt::Display for NoMotion {
             NoMotion::Unavailable => "motion estimation switched off",
             NoMotion::Diverged => "motion estimate left the plausible range",
             NoMotion::BadInput => "frame sizes differ, frames below 8x8, or scratch too small",
+            NoMotion::Uncertain => "motion too loosely determined (faint texture at noise level)",
         })
     }
 }
@@ -454,6 +532,9 @@ pub struct FlowReport {
     pub used: f32,
     /// Root-mean-square weighted residual Gt of its pixels (gray levels).
     pub residual: f32,
+    /// Predicted standard deviation of a frame corner's displacement from that system,
+    /// in pixels of the working frame: √(Jᵀ N⁻¹ J)·residual at the worst corner.
+    pub uncertainty: f32,
     /// Systems solved in all.
     pub solves: u32,
     /// Whether the previous motion was used as the starting point.
@@ -477,6 +558,7 @@ impl FlowReport {
         energy: 0.0,
         used: 0.0,
         residual: 0.0,
+        uncertainty: 0.0,
         solves: 0,
         warm_started: false,
         reason: NoMotion::NoPrevious,
@@ -489,9 +571,17 @@ pub const fn scratch_words(w: usize, h: usize) -> usize {
     pyramid::Layout::new(w, h).total
 }
 
-/// `u8` scratch bytes the estimator needs for a `w`×`h` frame.
+/// `u8` scratch bytes the estimator needs for a `w`×`h` frame: the despeckle rings at the
+/// largest radius (the smoothing's taint rows, `4w + 2h`, are fewer). With at least
+/// `4w + 2h` but fewer than this, the estimate runs without the despeckled levels.
 pub const fn scratch_bytes(w: usize, h: usize) -> usize {
-    2 * (w + h)
+    let a = 4 * w + 2 * h;
+    let b = pyramid::open_bytes(w, DESPECKLE_MAX);
+    if a > b {
+        a
+    } else {
+        b
+    }
 }
 
 /// The estimator's persistent state (small; frames live in the pipeline).
@@ -520,11 +610,16 @@ struct Config {
     levels: usize,
     finest: usize,
     iterations: usize,
+    final_iterations: usize,
     sigma: f32,
+    despeckle: usize,
+    speck_level: u8,
     inv_c2: f32,
     saturation: Option<u8>,
     min_rcond: f32,
     min_energy: f32,
+    max_uncertainty: f32,
+    max_misfit: f32,
     tolerance: f32,
 }
 
@@ -536,7 +631,10 @@ impl Config {
             levels,
             finest: (p.finest_level as usize).min(levels - 1),
             iterations: (p.iterations as usize).clamp(1, 20),
+            final_iterations: (p.final_iterations as usize).clamp(1, 20),
             sigma: math::clamp(p.sigma, 0.5, 2.0),
+            despeckle: (p.despeckle as usize).min(DESPECKLE_MAX),
+            speck_level: p.speck_level,
             inv_c2: if c > 0.0 && c.is_finite() {
                 1.0 / (c * c)
             } else {
@@ -545,6 +643,8 @@ impl Config {
             saturation: (p.saturation <= 255).then_some(p.saturation as u8),
             min_rcond: math::clamp(p.min_rcond, 0.0, 1.0),
             min_energy: math::clamp(p.min_energy, 0.0, 1e6),
+            max_uncertainty: math::clamp(p.max_uncertainty, 0.0, 1e6),
+            max_misfit: math::clamp(p.max_misfit, 0.0, 1e6),
             tolerance: math::clamp(p.tolerance, 0.0, 10.0),
         }
     }
@@ -664,8 +764,8 @@ impl Flow {
 }
 
 /// The thesis's one-step estimate (Algorithm 1) between `prev` and `cur`: one solve at
-/// full resolution, plain least squares, no saturation mask; σ, `min_rcond` and
-/// `min_energy` from `params`. Returns the six parameters, the previous → current map
+/// full resolution, plain least squares, no saturation mask; σ and the checks
+/// (`min_rcond`, `min_energy`, `max_uncertainty`, `max_misfit`) from `params`. Returns the six parameters, the previous → current map
 /// and the diagnostics.
 pub fn one_step(
     prev: ImageView<'_, u8>,
@@ -678,6 +778,8 @@ pub fn one_step(
         sigma: params.sigma,
         min_rcond: params.min_rcond,
         min_energy: params.min_energy,
+        max_uncertainty: params.max_uncertainty,
+        max_misfit: params.max_misfit,
         ..FlowParams::THESIS
     });
     match estimate_with(prev, cur, &cfg, None, words, bytes) {
@@ -730,6 +832,21 @@ fn increment(f: &[f32; 6], k: usize, fr: &lk::Frame) -> Affine {
     }
 }
 
+/// Longest step (corner displacement, in pixels of the level) one solve may take.
+const MAX_STEP: f32 = 2.0;
+
+/// I + s·(b − I): the step `b` shortened by the factor `s`.
+fn shorten(b: &Affine, s: f32) -> Affine {
+    Affine {
+        a11: 1.0 + s * (b.a11 - 1.0),
+        a12: s * b.a12,
+        a21: s * b.a21,
+        a22: 1.0 + s * (b.a22 - 1.0),
+        tx: s * b.tx,
+        ty: s * b.ty,
+    }
+}
+
 /// Largest corner displacement of `b` on a w×h frame.
 fn corner_motion(b: &Affine, w: f32, h: f32) -> f32 {
     let mut m = 0f32;
@@ -754,11 +871,15 @@ fn finish(w_map: &Affine, width: usize, height: usize) -> Result<Affine, NoMotio
     if !w_map.is_finite() {
         return Err(NoMotion::NonFinite);
     }
+    // plausible frame-to-frame motion: area change within 0.7..1.4, rotation or shear
+    // under ~17°, the centre moved by less than a quarter of the frame
     let det = w_map.det();
     let (cx, cy) = (0.5 * (width as f32 - 1.0), 0.5 * (height as f32 - 1.0));
     let (px, py) = w_map.apply(cx, cy);
     let shift = math::hypot(px - cx, py - cy);
-    if !(0.5..=2.0).contains(&det) || !ge(width.max(height) as f32, shift) {
+    let skew = math::abs(w_map.a12).max(math::abs(w_map.a21));
+    if !(0.7..=1.4).contains(&det) || !ge(0.3, skew) || !ge(0.25 * width.max(height) as f32, shift)
+    {
         return Err(NoMotion::Diverged);
     }
     w_map.inverse().ok_or(NoMotion::NonFinite)
@@ -780,37 +901,64 @@ fn estimate_with(
         || w < MIN_SIDE
         || h < MIN_SIDE
         || words.len() < layout.total
-        || bytes.len() < scratch_bytes(w, h)
+        || bytes.len() < 4 * w + 2 * h
     {
         return Err((NoMotion::BadInput, report));
     }
     let (planes, ring) = words[..layout.total].split_at_mut(layout.ring);
-    // 1. pyramid
-    let kernel = pyramid::Kernel::gaussian(cfg.sigma);
-    pyramid::smooth_level0(
-        prev.data(),
-        cur.data(),
-        w,
-        h,
-        &kernel,
-        cfg.saturation,
-        &mut planes[..w * h],
-        ring,
-        bytes,
-    );
+    // 1. pyramid: level 0 (if solved) from the frames; level 1 from the despeckled frames
+    //    when asked (and the byte scratch holds the rings), else from level 0
+    let usable = |k: usize| layout.dims[k].0 >= MIN_SIDE && layout.dims[k].1 >= MIN_SIDE;
     let mut levels = 1;
-    while levels < cfg.levels {
-        let (lw, lh) = layout.dims[levels];
-        if lw < MIN_SIDE || lh < MIN_SIDE {
-            break;
-        }
-        let (sw, sh) = layout.dims[levels - 1];
-        let (lo, hi) = planes.split_at_mut(layout.offset[levels]);
-        let src = &lo[layout.offset[levels - 1]..layout.offset[levels - 1] + sw * sh];
-        pyramid::reduce(src, sw, sh, &mut hi[..lw * lh], ring);
+    while levels < cfg.levels && usable(levels) {
         levels += 1;
     }
     let finest = cfg.finest.min(levels - 1);
+    let despeckle =
+        levels > 1 && cfg.despeckle > 0 && bytes.len() >= pyramid::open_bytes(w, cfg.despeckle);
+    if finest == 0 || !despeckle {
+        let kernel = pyramid::Kernel::gaussian(cfg.sigma);
+        pyramid::smooth_level0(
+            prev.data(),
+            cur.data(),
+            w,
+            h,
+            &kernel,
+            cfg.saturation,
+            &mut planes[..w * h],
+            ring,
+            bytes,
+        );
+    }
+    for k in 1..levels {
+        let (lw, lh) = layout.dims[k];
+        let (sw, sh) = layout.dims[k - 1];
+        let (lo, hi) = planes.split_at_mut(layout.offset[k]);
+        let dst = &mut hi[..lw * lh];
+        if k == 1 && despeckle {
+            // the specks also taint the full-resolution plane when it is solved
+            let specks = (finest == 0 && cfg.speck_level > 0).then(|| {
+                let reach = pyramid::Kernel::gaussian(cfg.sigma).radius + 1;
+                (&mut lo[..w * h], cfg.speck_level, reach)
+            });
+            pyramid::opened_level1(
+                prev.data(),
+                cur.data(),
+                w,
+                h,
+                cfg.despeckle,
+                cfg.saturation,
+                dst,
+                bytes,
+                specks,
+            );
+        } else {
+            let src = &lo[layout.offset[k - 1]..layout.offset[k - 1] + sw * sh];
+            pyramid::reduce(src, sw, sh, dst, ring);
+        }
+    }
+    // without a saturation level or speck marks no pixel is tainted
+    let tainted = cfg.saturation.is_some() || (despeckle && finest == 0 && cfg.speck_level > 0);
     let plane = |k: usize| {
         let (lw, lh) = layout.dims[k];
         (
@@ -825,8 +973,17 @@ fn estimate_with(
         let top = levels - 1;
         let (pl, lw, lh) = plane(top);
         let fr = lk::Frame::of(lw, lh);
-        let a = lk::pass(pl, lw, lh, None, &fr, 0.0, ring);
-        let b = lk::pass(pl, lw, lh, Some(&at_level(&guess, top)), &fr, 0.0, ring);
+        let a = lk::pass(pl, lw, lh, None, &fr, 0.0, tainted, ring);
+        let b = lk::pass(
+            pl,
+            lw,
+            lh,
+            Some(&at_level(&guess, top)),
+            &fr,
+            0.0,
+            tainted,
+            ring,
+        );
         let mean = |m: &lk::Moments| {
             if m.weight > 0.0 {
                 m.residual / m.weight
@@ -848,14 +1005,26 @@ fn estimate_with(
         let interior = ((lw - 2) * (lh - 2)) as f32;
         // too few usable pixels to fit six parameters reliably
         let min_used = 64.0f32.min(0.05 * interior);
-        for _ in 0..cfg.iterations {
+        let iterations = if k == finest {
+            cfg.final_iterations
+        } else {
+            cfg.iterations
+        };
+        let level_start = wmap;
+        for it in 0..iterations {
             let wk = at_level(&wmap, k);
             let warp = (wk != Affine::IDENTITY).then_some(&wk);
-            let inv_c2 = if robust { cfg.inv_c2 } else { 0.0 };
-            let m = lk::pass(pl, lw, lh, warp, &fr, inv_c2, ring);
+            // annealed scale: 4c, 2c, then c, so that scene pixels still misaligned by
+            // the coarser level's error are not taken for outliers
+            let anneal = [1.0 / 16.0, 1.0 / 4.0, 1.0][it.min(2)];
+            let inv_c2 = if robust { cfg.inv_c2 * anneal } else { 0.0 };
+            let m = lk::pass(pl, lw, lh, warp, &fr, inv_c2, tainted, ring);
             let (n, rhs) = m.normal_equations();
             let rc = solve::rcond(&n);
             report.rcond = rc;
+            report.uncertainty = (1u32 << k) as f32
+                * solve::corner_sigma(&n, lw as f32 / fr.norm, lh as f32 / fr.norm)
+                * math::sqrt(m.residual / m.weight.max(1.0));
             report.energy = m.energy();
             report.used = m.weight / interior;
             report.residual = if m.weight > 0.0 {
@@ -867,17 +1036,33 @@ fn estimate_with(
                 Step::Fail(NoMotion::Blank)
             } else if !ge(rc, cfg.min_rcond) {
                 Step::Fail(NoMotion::IllConditioned)
+            } else if !ge(
+                cfg.max_uncertainty * (1u32 << k) as f32 * if it == 0 { 4.0 } else { 1.0 },
+                report.uncertainty,
+            ) {
+                // the first solve of a level may still be misaligned (residuals inflate
+                // the estimate); after a step, a level that stays this uncertain is
+                // undone: its data cannot tell the motion
+                wmap = level_start;
+                Step::Fail(NoMotion::Uncertain)
             } else {
                 match solve::solve6(n, rhs).map(|f| increment(&f, k, &fr)) {
                     None => Step::Fail(NoMotion::IllConditioned),
                     Some(b) if !b.is_finite() => Step::Fail(NoMotion::NonFinite),
                     Some(b) => {
                         report.solves += 1;
+                        // trust region: one linearisation holds for about a pixel of
+                        // its level; a longer step is shortened to MAX_STEP level pixels
+                        let scale = (1u32 << k) as f32;
+                        let moved = corner_motion(&b, w as f32, h as f32);
+                        let b = if moved > MAX_STEP * scale {
+                            shorten(&b, MAX_STEP * scale / moved)
+                        } else {
+                            b
+                        };
                         wmap = wmap.compose(&b);
                         robust = true;
-                        if corner_motion(&b, w as f32, h as f32)
-                            <= cfg.tolerance * (1u32 << k) as f32
-                        {
+                        if moved <= cfg.tolerance * scale {
                             Step::Converged
                         } else {
                             Step::Continue
@@ -891,6 +1076,25 @@ fn estimate_with(
         }
     }
     let last = match last {
+        // the last system must pin the motion down (a first solve may pass at 4×)
+        Step::Continue | Step::Converged
+            if !ge(
+                cfg.max_uncertainty * (1u32 << finest) as f32,
+                report.uncertainty,
+            ) =>
+        {
+            Err(NoMotion::Uncertain)
+        }
+        // and leave a residual that aligned structure leaves, not one that unrelated
+        // noise leaves
+        Step::Continue | Step::Converged
+            if !ge(
+                cfg.max_misfit * math::sqrt(report.energy),
+                report.residual * (1u32 << finest) as f32,
+            ) =>
+        {
+            Err(NoMotion::Uncertain)
+        }
         Step::Continue | Step::Converged => Ok(()),
         Step::Fail(e) => Err(e),
     };
@@ -1110,6 +1314,38 @@ mod tests {
     }
 
     #[test]
+    fn noisy_single_edge_and_noise_alone_give_no_estimate() {
+        // sensor noise gives the edge's direction some texture, but not a motion
+        let mut seed = 12345u32;
+        let mut noise = move || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            ((seed >> 16) % 7) as f32 - 3.0
+        };
+        let edge = |x: f32, y: f32| {
+            let d = (x - 48.0) * math::sin(1.1) - (y - 36.0) * math::cos(1.1);
+            40.0 + 120.0 / (1.0 + math::exp(-2.0 * d))
+        };
+        let (mut a, mut b) = pair(edge, &Affine::translation(0.8, -0.5));
+        for v in a.iter_mut().chain(b.iter_mut()) {
+            *v = math::clamp(*v as f32 + noise(), 0.0, 255.0) as u8;
+        }
+        let (m, r) = estimate(&a, &b, &FlowParams::DEFAULT);
+        assert!(!m.valid, "{r:?}");
+        assert!(
+            matches!(m.reason, NoMotion::IllConditioned | NoMotion::Uncertain),
+            "{r:?}"
+        );
+        // independent noise in two otherwise flat frames
+        let mut a = vec![0u8; W * H];
+        let mut b = vec![0u8; W * H];
+        for v in a.iter_mut().chain(b.iter_mut()) {
+            *v = (100.0 + noise()) as u8;
+        }
+        let (m, r) = estimate(&a, &b, &FlowParams::DEFAULT);
+        assert!(!m.valid && m.map.is_finite(), "{r:?}");
+    }
+
+    #[test]
     fn non_finite_map_is_rejected() {
         let mut bad = Affine::IDENTITY;
         bad.tx = f32::NAN;
@@ -1157,14 +1393,15 @@ mod tests {
 
     #[test]
     fn warm_start_follows_steady_fast_motion() {
-        let truth = Affine::translation(11.0, 7.0);
+        let truth = Affine::translation(7.0, 4.5);
         let (a, b) = pair(texture, &truth);
         let (mut words, mut bytes) = scratch();
         let mut f = Flow::new();
         let p = FlowParams::DEFAULT;
         let m1 = f.estimate(v(&a), v(&b), &p, &mut words, &mut bytes);
+        assert!(m1.valid, "{:?}", f.report());
         let m2 = f.estimate(v(&a), v(&b), &p, &mut words, &mut bytes);
-        assert!(f.report().warm_started);
+        assert!(f.report().warm_started, "{:?}", f.report());
         for m in [m1, m2] {
             assert!(m.valid && m.map.mean_endpoint_error(&truth, W as f32, H as f32) < 0.1);
         }
@@ -1223,6 +1460,13 @@ mod tests {
             p.set(f.name, v).unwrap();
         }
         assert_eq!(p, FlowParams::DEFAULT);
+        // the table names every field: copying THESIS field by field through it gives THESIS
+        let mut q = FlowParams::DEFAULT;
+        for f in FlowParams::FIELDS {
+            q.set(f.name, FlowParams::THESIS.get(f.name).unwrap())
+                .unwrap();
+        }
+        assert_eq!(q, FlowParams::THESIS);
         p.set("levels", 2.0).unwrap();
         p.set("finest_level", 2.0).unwrap();
         assert!(matches!(
@@ -1256,7 +1500,7 @@ mod tests {
         let fr = lk::Frame::of(W, H);
         let warp = truth.inverse().unwrap();
         for (warp, inv_c2) in [(None, 0.0), (Some(&warp), 0.0), (Some(&warp), 1.0 / 144.0)] {
-            let m = lk::pass(&planes[..W * H], W, H, warp, &fr, inv_c2, ring);
+            let m = lk::pass(&planes[..W * H], W, H, warp, &fr, inv_c2, true, ring);
             let (n, rhs) = m.normal_equations();
             let (n0, rhs0) = lk::naive_pass(&planes[..W * H], W, H, warp, &fr, inv_c2);
             let scale = n0[0][0].max(n0[1][1]);

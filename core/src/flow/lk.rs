@@ -23,7 +23,7 @@
 use super::pyramid::{TAINT, UNIT, VALUE_MASK};
 use crate::geometry::Affine;
 
-const LANES: usize = 8;
+const LANES: usize = 4;
 /// Running sums per row: q·{1, x, x²} for q ∈ {xx, xy, yy}, r·{1, x} for r ∈ {xt, yt},
 /// Σw, Σw·Gt².
 const NACC: usize = 15;
@@ -94,49 +94,236 @@ pub fn fill_row(
                 *dv = if bad { f32::NAN } else { a - b }.to_bits();
             }
         }
-        Some(m) => {
-            let (xmax, ymax) = ((w - 1) as f32, (h - 1) as f32);
-            let yf = y as f32;
-            let (bx, by) = (m.a12 * yf + m.tx, m.a22 * yf + m.ty);
-            for (x, ((sv, dv), &p)) in s.iter_mut().zip(d.iter_mut()).zip(row).enumerate() {
-                let xf = x as f32;
-                let sx = m.a11 * xf + bx;
-                let sy = m.a21 * xf + by;
-                let b = ((p >> 16) & VALUE_MASK) as f32 * UNIT;
-                let mut val = f32::NAN;
-                // negated comparison: NaN coordinates fail it too
-                if p & (TAINT << 16) == 0 && sx >= 0.0 && sx <= xmax && sy >= 0.0 && sy <= ymax {
-                    // trunc = floor for non-negative; the last column/row interpolates from
-                    // the one before with fraction 1
-                    let ix = (sx as usize).min(w - 2);
-                    let iy = (sy as usize).min(h - 2);
-                    let fx = sx - ix as f32;
-                    let fy = sy - iy as f32;
-                    let i = iy * w + ix;
-                    if let (Some(r0), Some(r1)) = (plane.get(i..i + 2), plane.get(i + w..i + w + 2))
-                    {
-                        let t = (r0[0] | r0[1] | r1[0] | r1[1]) & TAINT;
-                        if t == 0 {
-                            let v = |q: u32| (q & VALUE_MASK) as f32;
-                            let top = v(r0[0]) + fx * (v(r0[1]) - v(r0[0]));
-                            let bot = v(r1[0]) + fx * (v(r1[1]) - v(r1[0]));
-                            val = (top + fy * (bot - top)) * UNIT;
-                        }
-                    }
-                }
-                *sv = (val + b).to_bits();
-                *dv = (val - b).to_bits();
+        Some(m) => warp_row(plane, w, h, y, m, row, s, d),
+    }
+}
+
+/// Resamples one pixel (the general path: any position, frame edges, taint).
+#[inline(always)]
+fn warp_pixel(plane: &[u32], w: usize, h: usize, sx: f32, sy: f32, cur: u32) -> (u32, u32) {
+    let b = ((cur >> 16) & VALUE_MASK) as f32 * UNIT;
+    let mut val = f32::NAN;
+    let (xmax, ymax) = ((w - 1) as f32, (h - 1) as f32);
+    // NaN coordinates fail these comparisons too
+    if cur & (TAINT << 16) == 0 && sx >= 0.0 && sx <= xmax && sy >= 0.0 && sy <= ymax {
+        // trunc = floor for non-negative; the last column/row interpolates from the one
+        // before with fraction 1
+        let ix = (sx as usize).min(w - 2);
+        let iy = (sy as usize).min(h - 2);
+        let fx = sx - ix as f32;
+        let fy = sy - iy as f32;
+        let i = iy * w + ix;
+        if let (Some(r0), Some(r1)) = (plane.get(i..i + 2), plane.get(i + w..i + w + 2)) {
+            if (r0[0] | r0[1] | r1[0] | r1[1]) & TAINT == 0 {
+                let v = |q: u32| (q & VALUE_MASK) as f32;
+                let top = v(r0[0]) + fx * (v(r0[1]) - v(r0[0]));
+                let bot = v(r1[0]) + fx * (v(r1[1]) - v(r1[0]));
+                val = (top + fy * (bot - top)) * UNIT;
             }
         }
     }
+    ((val + b).to_bits(), (val - b).to_bits())
+}
+
+/// Pixels per vector step of the resampling.
+const WCHUNK: usize = 8;
+
+/// Resamples row `y` through `m`, eight pixels at a time. Along a row the source point
+/// moves linearly; for rotations under 7° and scale changes under 12 % the integer
+/// parts ⌊sx⌋ − x and ⌊sy⌋ take at most two neighbouring values within eight pixels.
+/// Each step loads the 3×(8 + 2) words around the step's taps as plain slices and
+/// picks each lane's 2×2 taps with selects (no gathers), in one of four variants
+/// depending on which integer part varies. Steps that leave the frame, or maps beyond
+/// those bounds, take the general per-pixel path ([`warp_pixel`]).
+#[allow(clippy::too_many_arguments)]
+fn warp_row(
+    plane: &[u32],
+    w: usize,
+    h: usize,
+    y: usize,
+    m: &Affine,
+    row: &[u32],
+    s: &mut [u32],
+    d: &mut [u32],
+) {
+    let yf = y as f32;
+    let (bx, by) = (m.a12 * yf + m.tx, m.a22 * yf + m.ty);
+    let src = |x: usize| (m.a11 * x as f32 + bx, m.a21 * x as f32 + by);
+    let n = w.min(row.len()).min(s.len()).min(d.len());
+    let mut x = 0;
+    while x + WCHUNK <= n {
+        // integer parts at both ends of the step (monotone in between)
+        let (sx0, sy0) = src(x);
+        let (sx1, sy1) = src(x + WCHUNK - 1);
+        let ok = sx0 >= 0.0 && sx1 >= 0.0 && sy0 >= 0.0 && sy1 >= 0.0;
+        let done = ok && {
+            let k0 = sx0 as usize as isize - x as isize;
+            let k1 = sx1 as usize as isize - (x + WCHUNK - 1) as isize;
+            let (i0, i1) = (sy0 as usize, sy1 as usize);
+            let kx = k0.min(k1);
+            let iy = i0.min(i1);
+            let vx = k0 != k1;
+            let vy = i0 != i1;
+            // taps up to column x + kx + WCHUNK + 1 and row iy + 2 (iy + 1 if fixed)
+            let fits = k0.abs_diff(k1) <= 1
+                && i0.abs_diff(i1) <= 1
+                && x as isize + kx >= 0
+                && ((x as isize + kx) as usize) + WCHUNK + 1 < w
+                && iy + 1 + (vy as usize) < h;
+            fits && {
+                let c0 = (x as isize + kx) as usize;
+                let args = (plane, w, m, bx, by, x, c0, iy, row, &mut *s, &mut *d);
+                match (vx, vy) {
+                    (false, false) => warp_step::<false, false>(args),
+                    (true, false) => warp_step::<true, false>(args),
+                    (false, true) => warp_step::<false, true>(args),
+                    (true, true) => warp_step::<true, true>(args),
+                }
+            }
+        };
+        #[cfg(test)]
+        if done {
+            tests::VECTOR_STEPS.fetch_add(1, core::sync::atomic::Ordering::Relaxed);
+        }
+        if !done {
+            for xx in x..x + WCHUNK {
+                let (sx, sy) = src(xx);
+                let (a, b) = warp_pixel(plane, w, h, sx, sy, row[xx]);
+                s[xx] = a;
+                d[xx] = b;
+            }
+        }
+        x += WCHUNK;
+    }
+    for xx in x..n {
+        let (sx, sy) = src(xx);
+        let (a, b) = warp_pixel(plane, w, h, sx, sy, row[xx]);
+        s[xx] = a;
+        d[xx] = b;
+    }
+}
+
+/// Arguments of [`warp_step`]: plane, width, map, row offsets bx/by, first pixel x,
+/// first tap column, first tap row, the current-frame row, S and D outputs.
+type StepArgs<'a> = (
+    &'a [u32],
+    usize,
+    &'a Affine,
+    f32,
+    f32,
+    usize,
+    usize,
+    usize,
+    &'a [u32],
+    &'a mut [u32],
+    &'a mut [u32],
+);
+
+/// One eight-pixel step of [`warp_row`]: pixels x..x+8, taps from column `c0` and row
+/// `iy`; `VX`/`VY`: whether the column/row offset steps by one inside the step.
+/// Returns false (nothing written) if a slice is short, which the caller's checks
+/// rule out.
+#[inline(always)]
+fn warp_step<const VX: bool, const VY: bool>(a: StepArgs<'_>) -> bool {
+    let (plane, w, m, bx, by, x, c0, iy, row, s, d) = a;
+    let r = |k: usize, o: usize| arr8(plane, (iy + k) * w + c0 + o);
+    let (Some(a00), Some(a01), Some(a10), Some(a11), Some(cc)) =
+        (r(0, 0), r(0, 1), r(1, 0), r(1, 1), arr8(row, x))
+    else {
+        return false;
+    };
+    // the extra column and row only when they are used
+    let (Some(a02), Some(a12)) = (if VX {
+        (r(0, 2), r(1, 2))
+    } else {
+        (Some(a01), Some(a11))
+    }) else {
+        return false;
+    };
+    let (Some(a20), Some(a21), Some(a22)) = (if VY {
+        (r(2, 0), r(2, 1), if VX { r(2, 2) } else { r(2, 1) })
+    } else {
+        (Some(a10), Some(a11), Some(a12))
+    }) else {
+        return false;
+    };
+    let (kx, iyf) = (c0 as f32 - x as f32, iy as f32);
+    let mut sv = [0u32; WCHUNK];
+    let mut dv = [0u32; WCHUNK];
+    for l in 0..WCHUNK {
+        let xf = (x + l) as f32;
+        let fx = m.a11 * xf + bx - (xf + kx);
+        let fy = m.a21 * xf + by - iyf;
+        // step to the next column / row where the lane's integer part is one more;
+        // branch-free (masks), so every variant vectorises alike
+        let cx = (VX && fx >= 1.0) as u32;
+        let cy = (VY && fy >= 1.0) as u32;
+        let fx = crate::math::clamp(fx - cx as f32, 0.0, 1.0);
+        let fy = crate::math::clamp(fy - cy as f32, 0.0, 1.0);
+        let (mx, my) = (0u32.wrapping_sub(cx), 0u32.wrapping_sub(cy));
+        let selx = |p: u32, q: u32| p ^ ((p ^ q) & mx);
+        let sely = |p: u32, q: u32| p ^ ((p ^ q) & my);
+        let t0 = selx(a00[l], a01[l]);
+        let t1 = selx(a01[l], a02[l]);
+        let m0 = selx(a10[l], a11[l]);
+        let m1 = selx(a11[l], a12[l]);
+        let b0 = selx(a20[l], a21[l]);
+        let b1 = selx(a21[l], a22[l]);
+        let (p00, p01) = (sely(t0, m0), sely(t1, m1));
+        let (p10, p11) = (sely(m0, b0), sely(m1, b1));
+        let v = |q: u32| (q & VALUE_MASK) as f32;
+        let top = v(p00) + fx * (v(p01) - v(p00));
+        let bot = v(p10) + fx * (v(p11) - v(p10));
+        let val = (top + fy * (bot - top)) * UNIT;
+        let b = ((cc[l] >> 16) & VALUE_MASK) as f32 * UNIT;
+        let bad = (p00 | p01 | p10 | p11 | cc[l] >> 16) & TAINT != 0;
+        sv[l] = if bad { f32::NAN } else { val + b }.to_bits();
+        dv[l] = if bad { f32::NAN } else { val - b }.to_bits();
+    }
+    match (s.get_mut(x..x + WCHUNK), d.get_mut(x..x + WCHUNK)) {
+        (Some(so), Some(dout)) => {
+            so.copy_from_slice(&sv);
+            dout.copy_from_slice(&dv);
+            true
+        }
+        _ => false,
+    }
+}
+
+#[inline(always)]
+fn arr8(v: &[u32], s: usize) -> Option<&[u32; WCHUNK]> {
+    v.get(s..s + WCHUNK).and_then(|c| c.try_into().ok())
 }
 
 /// Accumulates the interior of one row (x = 1..w−1) into `m`.
 ///
 /// `up`, `mid`, `dn`: S on rows y−1, y, y+1; `d`: D on row y; `ys`: the row's scaled
 /// y coordinate; `f`: the level frame; `inv_c2`: robust weight parameter (0 = off).
+/// `check`: rows may hold NaN (unusable pixels); without it they must not.
 #[allow(clippy::too_many_arguments)]
 pub fn accumulate_row(
+    up: &[u32],
+    mid: &[u32],
+    dn: &[u32],
+    d: &[u32],
+    ys: f32,
+    f: &Frame,
+    inv_c2: f32,
+    check: bool,
+    m: &mut Moments,
+) {
+    // one specialised loop per case: the plain thesis pass has neither the division of
+    // the robust weight nor the NaN tests
+    match (inv_c2 > 0.0, check) {
+        (true, _) => accumulate::<true, true>(up, mid, dn, d, ys, f, inv_c2, m),
+        (false, true) => accumulate::<false, true>(up, mid, dn, d, ys, f, inv_c2, m),
+        (false, false) => accumulate::<false, false>(up, mid, dn, d, ys, f, inv_c2, m),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn accumulate<const ROBUST: bool, const CHECK: bool>(
     up: &[u32],
     mid: &[u32],
     dn: &[u32],
@@ -175,14 +362,14 @@ pub fn accumulate_row(
             let gx = 0.25 * (f32::from_bits(r8[l]) - f32::from_bits(l8[l]));
             let gy = 0.25 * (f32::from_bits(d8[l]) - f32::from_bits(u8[l]));
             let gt = f32::from_bits(t8[l]);
-            pixel(&mut acc, l, xs, gx, gy, gt, inv_c2);
+            pixel::<ROBUST, CHECK>(&mut acc, l, xs, gx, gy, gt, inv_c2);
         }
     }
     for i in chunks * LANES..n {
         let xs = x0 + i as f32 * dx;
         let gx = 0.25 * (f32::from_bits(right[i]) - f32::from_bits(left[i]));
         let gy = 0.25 * (f32::from_bits(dn[i]) - f32::from_bits(up[i]));
-        pixel(&mut acc, 0, xs, gx, gy, f32::from_bits(d[i]), inv_c2);
+        pixel::<ROBUST, CHECK>(&mut acc, 0, xs, gx, gy, f32::from_bits(d[i]), inv_c2);
     }
     let mut s = [0f32; NACC];
     for (t, a) in s.iter_mut().zip(acc.iter()) {
@@ -211,7 +398,7 @@ pub fn accumulate_row(
 }
 
 #[inline(always)]
-fn pixel(
+fn pixel<const ROBUST: bool, const CHECK: bool>(
     acc: &mut [[f32; LANES]; NACC],
     l: usize,
     xs: f32,
@@ -221,11 +408,15 @@ fn pixel(
     inv_c2: f32,
 ) {
     // NaN anywhere (tainted or outside) makes the pixel unusable
-    let ok = !(gx.is_nan() || gy.is_nan() || gt.is_nan());
+    let ok = !CHECK || !(gx.is_nan() || gy.is_nan() || gt.is_nan());
     let gx = if ok { gx } else { 0.0 };
     let gy = if ok { gy } else { 0.0 };
     let gt = if ok { gt } else { 0.0 };
-    let w = if ok { robust_weight(gt, inv_c2) } else { 0.0 };
+    let w = match (ok, ROBUST) {
+        (false, _) => 0.0,
+        (true, true) => robust_weight(gt, inv_c2),
+        (true, false) => 1.0,
+    };
     let wgx = w * gx;
     let wgy = w * gy;
     let qxx = wgx * gx;
@@ -319,6 +510,7 @@ impl Moments {
 
 /// Runs a whole pass over a level: row `y` of S/D is filled one row ahead into a
 /// three-row ring (`ring`: `6·w` floats' worth of words), then accumulated.
+#[allow(clippy::too_many_arguments)]
 pub fn pass(
     plane: &[u32],
     w: usize,
@@ -326,8 +518,11 @@ pub fn pass(
     warp: Option<&Affine>,
     f: &Frame,
     inv_c2: f32,
+    tainted: bool,
     ring: &mut [u32],
 ) -> Moments {
+    // NaN can only come from taint or from resampling outside the frame
+    let check = tainted || warp.is_some();
     let mut m = Moments::default();
     if w < 3 || h < 3 || ring.len() < 6 * w || plane.len() < w * h {
         return m;
@@ -340,7 +535,17 @@ pub fn pass(
         let ys = (y as f32 - f.cy) / f.norm;
         let row = |k: usize| &ring[(k % 3) * w..(k % 3 + 1) * w];
         let d = &ring[(3 + y % 3) * w..(4 + y % 3) * w];
-        accumulate_row(row(y - 1), row(y), row(y + 1), d, ys, f, inv_c2, &mut m);
+        accumulate_row(
+            row(y - 1),
+            row(y),
+            row(y + 1),
+            d,
+            ys,
+            f,
+            inv_c2,
+            check,
+            &mut m,
+        );
     }
     m
 }
@@ -414,4 +619,89 @@ pub fn naive_pass(
         }
     }
     (n, b)
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use core::sync::atomic::{AtomicUsize, Ordering};
+    use std::vec;
+
+    /// Eight-pixel steps resampled on the vector path (counted in tests only).
+    pub static VECTOR_STEPS: AtomicUsize = AtomicUsize::new(0);
+
+    #[test]
+    fn vector_resampling_equals_per_pixel_resampling() {
+        let (w, h) = (97, 41);
+        // a smooth plane with a few tainted words in both halves
+        let mut plane = vec![0u32; w * h];
+        for (i, p) in plane.iter_mut().enumerate() {
+            let (x, y) = ((i % w) as f32, (i / w) as f32);
+            let a = (16000.0 + 9000.0 * crate::math::sin(0.3 * x + 0.2 * y)) as u32;
+            let b = (16000.0 + 9000.0 * crate::math::cos(0.25 * x - 0.1 * y)) as u32;
+            *p = a | b << 16;
+            if i % 331 == 7 {
+                *p |= TAINT;
+            }
+            if i % 509 == 11 {
+                *p |= TAINT << 16;
+            }
+        }
+        let maps = [
+            Affine::translation(3.25, -1.5),
+            Affine::translation(-20.7, 8.1),
+            Affine {
+                a11: 1.05,
+                a12: -0.087,
+                a21: 0.087,
+                a22: 1.05,
+                tx: -4.0,
+                ty: 2.0,
+            },
+            Affine {
+                a11: 0.95,
+                a12: 0.03,
+                a21: -0.06,
+                a22: 0.97,
+                tx: 6.0,
+                ty: -3.0,
+            },
+            Affine {
+                a11: 1.0,
+                a12: 0.0,
+                a21: 0.0,
+                a22: 1.0,
+                tx: 0.0,
+                ty: 0.5,
+            },
+        ];
+        let (mut s, mut d) = (vec![0u32; w], vec![0u32; w]);
+        for m in &maps {
+            let before = VECTOR_STEPS.load(Ordering::Relaxed);
+            for y in 0..h {
+                fill_row(&plane, w, h, y, Some(m), &mut s, &mut d);
+                let row = &plane[y * w..(y + 1) * w];
+                for x in 0..w {
+                    let (sx, sy) = (
+                        m.a11 * x as f32 + (m.a12 * y as f32 + m.tx),
+                        m.a21 * x as f32 + (m.a22 * y as f32 + m.ty),
+                    );
+                    let (es, ed) = warp_pixel(&plane, w, h, sx, sy, row[x]);
+                    let (gs, gd) = (f32::from_bits(s[x]), f32::from_bits(d[x]));
+                    let (es, ed) = (f32::from_bits(es), f32::from_bits(ed));
+                    assert_eq!(gs.is_nan(), es.is_nan(), "{m:?} ({x},{y})");
+                    if !es.is_nan() {
+                        assert!(
+                            (gs - es).abs() < 1e-3 && (gd - ed).abs() < 1e-3,
+                            "{m:?} ({x},{y}): {gs} vs {es}"
+                        );
+                    }
+                }
+            }
+            // most steps of every map (5° rotation with 5 % zoom included) are vectorised
+            let steps = VECTOR_STEPS.load(Ordering::Relaxed) - before;
+            assert!(steps * 8 > w * h / 2, "{m:?}: {steps} vector steps");
+        }
+    }
 }

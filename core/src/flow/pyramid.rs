@@ -18,7 +18,7 @@
 
 /// Most pyramid levels the scratch layout holds.
 pub const LEVELS_MAX: usize = 5;
-/// Largest Gaussian radius (σ ≤ 2 gives ⌈3σ⌉ ≤ 6).
+/// Largest Gaussian radius (σ ≤ 2 gives ⌈2σ⌉ ≤ 4; up to 6 allowed).
 pub const RADIUS_MAX: usize = 6;
 /// Rows of frame width reserved after the planes for per-pass row buffers.
 pub const RING_ROWS: usize = 6;
@@ -78,12 +78,12 @@ pub struct Kernel {
 }
 
 impl Kernel {
-    /// A sampled Gaussian of standard deviation `sigma` px, radius ⌈3σ⌉ (at most
+    /// A sampled Gaussian of standard deviation `sigma` px, radius ⌈2σ⌉ (at most
     /// [`RADIUS_MAX`]), rounded to integers that sum to exactly 256 (the centre tap takes
     /// the rounding remainder).
     pub fn gaussian(sigma: f32) -> Self {
-        let sigma = crate::math::clamp(sigma, 0.1, RADIUS_MAX as f32 / 3.0);
-        let radius = (crate::math::ceil(3.0 * sigma) as usize).clamp(1, RADIUS_MAX);
+        let sigma = crate::math::clamp(sigma, 0.5, RADIUS_MAX as f32 / 2.0);
+        let radius = (crate::math::ceil(2.0 * sigma) as usize).clamp(1, RADIUS_MAX);
         let mut g = [0f32; RADIUS_MAX + 1];
         let mut total = 0.0;
         for (i, v) in g.iter_mut().enumerate().take(radius + 1) {
@@ -109,10 +109,24 @@ fn clamp_index(i: isize, n: usize) -> usize {
     i.clamp(0, n as isize - 1) as usize
 }
 
+/// Columns per block of the level-0 smoothing (its row buffers live on the stack:
+/// 2 × (256 + 2·6) u16, about 1 KiB).
+const BLOCK: usize = 256;
+/// SIMD chunk: the kernels work on `[_; CHUNK]` arrays so the compiler needs no bounds
+/// checks and keeps the accumulators in registers.
+const CHUNK: usize = 16;
+
 /// Smooths `prev` and `cur` (`w`×`h`, row-major) with `kernel` into the level-0 plane.
 ///
-/// `tmp` needs `4·w` words, `flags` `2·w + 2·h` bytes. `saturation`: raw values at or
+/// `flags` needs `4·w + 2·h` bytes (`tmp` is unused). `saturation`: raw values at or
 /// above it taint their neighbourhood (`None`: no taint).
+///
+/// Arithmetic: the vertical pass sums u8 × taps (Σ = 256) exactly in u16, folding the
+/// symmetric taps ((a + b)·t); it is halved with rounding to 8.7 fixed point; the
+/// horizontal pass sums the high halves of (folded) u16 × (tap · 256), i.e. ⌊v·t/256⌋
+/// per tap, which truncates by less than r + 1 units of 1/128 gray level in all (a
+/// uniform bias under 0.05 gray levels that the differences Gt and the derivatives do
+/// not see). The tests' `naive_smooth` is the exact reference.
 #[allow(clippy::too_many_arguments)]
 pub fn smooth_level0(
     prev: &[u8],
@@ -125,15 +139,121 @@ pub fn smooth_level0(
     tmp: &mut [u32],
     flags: &mut [u8],
 ) {
-    let r = kernel.radius;
-    let taps = &kernel.taps[..2 * r + 1];
-    let (vp, rest) = tmp.split_at_mut(w);
-    let (vc, rest) = rest.split_at_mut(w);
-    let (hp, rest) = rest.split_at_mut(w);
-    let hc = &mut rest[..w];
+    match kernel.radius {
+        1 => smooth_r::<1>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        2 => smooth_r::<2>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        3 => smooth_r::<3>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        4 => smooth_r::<4>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        5 => smooth_r::<5>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        _ => smooth_r::<6>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+    }
+}
+
+/// One image's vertical pass for output columns `lo..hi` of row `y` into `out[..]`
+/// (value · 128, exact before the final halving).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn vertical<const R: usize>(
+    img: &[u8],
+    w: usize,
+    h: usize,
+    y: usize,
+    lo: usize,
+    span: usize,
+    vt: &[u16; RADIUS_MAX + 1],
+    out: &mut [u16],
+) {
+    let row = |k: isize| {
+        let yy = clamp_index(y as isize + k, h);
+        &img[yy * w + lo..yy * w + lo + span]
+    };
+    let centre = row(0);
+    let mut ups: [&[u8]; RADIUS_MAX + 1] = [centre; RADIUS_MAX + 1];
+    let mut dns: [&[u8]; RADIUS_MAX + 1] = [centre; RADIUS_MAX + 1];
+    for k in 1..=R {
+        ups[k] = row(-(k as isize));
+        dns[k] = row(k as isize);
+    }
+    let out = &mut out[..span];
+    let mut c = 0;
+    while c < span {
+        // the last chunk overlaps the one before rather than running short
+        let s = if c + CHUNK <= span {
+            c
+        } else {
+            span.saturating_sub(CHUNK)
+        };
+        if span < CHUNK {
+            for i in 0..span {
+                let mut a = vt[0] * centre[i] as u16;
+                for k in 1..=R {
+                    a += vt[k] * (ups[k][i] as u16 + dns[k][i] as u16);
+                }
+                out[i] = (a + 1) >> 1;
+            }
+            return;
+        }
+        let mut acc = [0u16; CHUNK];
+        let Some(cc) = arr(centre, s) else { return };
+        for i in 0..CHUNK {
+            acc[i] = vt[0] * cc[i] as u16;
+        }
+        for k in 1..=R {
+            let (Some(u), Some(d)) = (arr(ups[k], s), arr(dns[k], s)) else {
+                return;
+            };
+            for i in 0..CHUNK {
+                acc[i] += vt[k] * (u[i] as u16 + d[i] as u16);
+            }
+        }
+        let Some(o) = arr_mut(out, s) else { return };
+        for i in 0..CHUNK {
+            o[i] = (acc[i] + 1) >> 1;
+        }
+        c = s + CHUNK;
+    }
+}
+
+/// `&v[s..s + CHUNK]` as an array (`None` past the end: callers keep in range, and
+/// return early rather than panic if they ever did not).
+#[inline(always)]
+fn arr<T>(v: &[T], s: usize) -> Option<&[T; CHUNK]> {
+    v.get(s..s + CHUNK).and_then(|c| c.try_into().ok())
+}
+
+/// Mutable [`arr`].
+#[inline(always)]
+fn arr_mut<T>(v: &mut [T], s: usize) -> Option<&mut [T; CHUNK]> {
+    v.get_mut(s..s + CHUNK).and_then(|c| c.try_into().ok())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn smooth_r<const R: usize>(
+    prev: &[u8],
+    cur: &[u8],
+    w: usize,
+    h: usize,
+    kernel: &Kernel,
+    saturation: Option<u8>,
+    plane: &mut [u32],
+    tmp: &mut [u32],
+    flags: &mut [u8],
+) {
+    let r = R;
+    let mut vt = [0u16; RADIUS_MAX + 1];
+    let mut ht = [0u16; RADIUS_MAX + 1];
+    for k in 0..=R {
+        let t = kernel.taps[R + k];
+        vt[k] = t as u16;
+        // taps < 256 for σ ≥ 0.5 (centre ≈ 0.79·256 at σ = 0.5)
+        ht[k] = (t.min(255) << 8) as u16;
+    }
     let (row_sat, rest) = flags.split_at_mut(2 * h);
     let (fp, rest) = rest.split_at_mut(w);
-    let fc = &mut rest[..w];
+    let (fc, rest) = rest.split_at_mut(w);
+    let (tp, rest) = rest.split_at_mut(w);
+    let tc = &mut rest[..w];
+    let _ = tmp;
     // Which rows hold a saturated pixel (most hold none, and their taint pass is skipped).
     if let Some(s) = saturation {
         for y in 0..h {
@@ -144,47 +264,37 @@ pub fn smooth_level0(
         }
     }
     let reach = r as isize + 1;
+    const L: usize = BLOCK + 2 * RADIUS_MAX + CHUNK;
+    let mut vp = [0u16; L];
+    let mut vc = [0u16; L];
     for y in 0..h {
-        // 1. vertical pass: u8 × taps summing to 256 fits u16 exactly
-        vp.fill(0);
-        vc.fill(0);
-        for (k, &t) in taps.iter().enumerate() {
-            let yy = clamp_index(y as isize + k as isize - r as isize, h);
-            let a = &prev[yy * w..(yy + 1) * w];
-            let b = &cur[yy * w..(yy + 1) * w];
-            for ((o, &p), (q, &c)) in vp.iter_mut().zip(a).zip(vc.iter_mut().zip(b)) {
-                *o += t * p as u32;
-                *q += t * c as u32;
+        let out = &mut plane[y * w..(y + 1) * w];
+        let mut x0 = 0;
+        while x0 < w {
+            let x1 = (x0 + BLOCK).min(w);
+            let n = x1 - x0;
+            // columns x0−r .. x1+r, clamped to the frame; local index = column − (x0 − r)
+            let lo = x0.saturating_sub(r);
+            let hi = (x1 + r).min(w);
+            let off = r - (x0 - lo);
+            let span = hi - lo;
+            // 1. vertical pass
+            vertical::<R>(prev, w, h, y, lo, span, &vt, &mut vp[off..]);
+            vertical::<R>(cur, w, h, y, lo, span, &vt, &mut vc[off..]);
+            // replicated border columns
+            for i in 0..off {
+                vp[i] = vp[off];
+                vc[i] = vc[off];
             }
-        }
-        // 2. horizontal pass, interior without clamping, borders clamped
-        hp.fill(0);
-        hc.fill(0);
-        if w > 2 * r {
-            let n = w - 2 * r;
-            for (k, &t) in taps.iter().enumerate() {
-                for ((o, &p), (q, &c)) in hp[r..r + n]
-                    .iter_mut()
-                    .zip(&vp[k..k + n])
-                    .zip(hc[r..r + n].iter_mut().zip(&vc[k..k + n]))
-                {
-                    *o += t * p;
-                    *q += t * c;
-                }
+            for i in off + span..n + 2 * r {
+                vp[i] = vp[off + span - 1];
+                vc[i] = vc[off + span - 1];
             }
+            // 2. horizontal pass, folded, high halves of u16 products; 3. pack
+            horizontal::<R>(&vp, &vc, n, &ht, &mut out[x0..x1]);
+            x0 = x1;
         }
-        for x in (0..w).filter(|&x| x < r || x + r >= w) {
-            let (mut a, mut b) = (0, 0);
-            for (k, &t) in taps.iter().enumerate() {
-                let xx = clamp_index(x as isize + k as isize - r as isize, w);
-                a += t * vp[xx];
-                b += t * vc[xx];
-            }
-            hp[x] = a;
-            hc[x] = b;
-        }
-        // 3. taint: OR of saturated raw pixels within `reach` rows and columns
-        let mut any = false;
+        // 4. taint: OR of saturated raw pixels within `reach` rows and columns
         if let Some(s) = saturation {
             let y0 = (y as isize - reach).max(0) as usize;
             let y1 = (y + reach as usize).min(h - 1);
@@ -194,7 +304,6 @@ pub fn smooth_level0(
                 sc |= row_sat[2 * yy + 1] != 0;
             }
             if sp || sc {
-                any = true;
                 fp.fill(0);
                 fc.fill(0);
                 for yy in y0..=y1 {
@@ -205,71 +314,558 @@ pub fn smooth_level0(
                         *g |= (c >= s) as u8;
                     }
                 }
-                dilate_row(fp, reach as usize, vp);
-                dilate_row(fc, reach as usize, vc);
-            }
-        }
-        // 4. pack: 16 fractional bits → 7, round half up
-        let out = &mut plane[y * w..(y + 1) * w];
-        for ((o, &a), &b) in out.iter_mut().zip(hp.iter()).zip(hc.iter()) {
-            *o = ((a + 256) >> 9) | (((b + 256) >> 9) << 16);
-        }
-        if any {
-            for ((o, &f), &g) in out.iter_mut().zip(fp.iter()).zip(fc.iter()) {
-                *o |= (f as u32) << 15 | (g as u32) << 31;
+                tp.copy_from_slice(fp);
+                tc.copy_from_slice(fc);
+                hfilter::<true>(tp, reach as usize, fp);
+                hfilter::<true>(tc, reach as usize, fc);
+                for ((o, &f), &g) in out.iter_mut().zip(fp.iter()).zip(fc.iter()) {
+                    *o |= (f as u32) << 15 | (g as u32) << 31;
+                }
             }
         }
     }
 }
 
-/// Horizontal OR-dilation of a 0/1 row by `reach` pixels, in place (`tmp`: w words).
-fn dilate_row(row: &mut [u8], reach: usize, tmp: &mut [u32]) {
-    let w = row.len();
-    // prefix count of set pixels: a window holds a set pixel when its count grows
-    let mut c = 0u32;
-    for (t, &v) in tmp.iter_mut().zip(row.iter()) {
-        c += v as u32;
-        *t = c;
+/// Horizontal pass over `n` outputs: out[i] = Σ taps · v[i .. i + 2R], packed.
+#[inline(always)]
+fn horizontal<const R: usize>(
+    vp: &[u16],
+    vc: &[u16],
+    n: usize,
+    ht: &[u16; RADIUS_MAX + 1],
+    out: &mut [u32],
+) {
+    let mulhi = |a: u16, t: u16| ((a as u32 * t as u32) >> 16) as u16;
+    let out = &mut out[..n];
+    if n < CHUNK {
+        for i in 0..n {
+            let (mut a, mut b) = (mulhi(vp[i + R], ht[0]), mulhi(vc[i + R], ht[0]));
+            for k in 1..=R {
+                a += mulhi(vp[i + R - k], ht[k]) + mulhi(vp[i + R + k], ht[k]);
+                b += mulhi(vc[i + R - k], ht[k]) + mulhi(vc[i + R + k], ht[k]);
+            }
+            out[i] = a as u32 | (b as u32) << 16;
+        }
+        return;
     }
-    for x in 0..w {
-        let hi = tmp[(x + reach).min(w - 1)];
-        let lo = if x > reach { tmp[x - reach - 1] } else { 0 };
-        row[x] = (hi > lo) as u8;
+    let mut c = 0;
+    while c < n {
+        let s = if c + CHUNK <= n { c } else { n - CHUNK };
+        let mut a = [0u16; CHUNK];
+        let mut b = [0u16; CHUNK];
+        let (Some(p0), Some(c0)) = (arr(vp, s + R), arr(vc, s + R)) else {
+            return;
+        };
+        for i in 0..CHUNK {
+            a[i] = mulhi(p0[i], ht[0]);
+            b[i] = mulhi(c0[i], ht[0]);
+        }
+        for k in 1..=R {
+            let (Some(pl), Some(pr), Some(cl), Some(cr)) = (
+                arr(vp, s + R - k),
+                arr(vp, s + R + k),
+                arr(vc, s + R - k),
+                arr(vc, s + R + k),
+            ) else {
+                return;
+            };
+            let t = ht[k];
+            for i in 0..CHUNK {
+                a[i] = a[i].wrapping_add(mulhi(pl[i], t));
+            }
+            for i in 0..CHUNK {
+                a[i] = a[i].wrapping_add(mulhi(pr[i], t));
+            }
+            for i in 0..CHUNK {
+                b[i] = b[i].wrapping_add(mulhi(cl[i], t));
+            }
+            for i in 0..CHUNK {
+                b[i] = b[i].wrapping_add(mulhi(cr[i], t));
+            }
+        }
+        let Some(o) = arr_mut(out, s) else { return };
+        for i in 0..CHUNK {
+            o[i] = a[i] as u32 | (b[i] as u32) << 16;
+        }
+        c = s + CHUNK;
     }
 }
 
 /// Level k → level k+1: binomial [1 4 6 4 1]/16 both ways, even pixels kept, taint ORed
-/// over the 5×5 support. `tmp` needs `2·sw` words.
+/// over the 5×5 support. `tmp` needs `2·(sw + 4)` words.
+///
+/// The vertical pass runs over whole rows (five row slices, vectorisable); the horizontal
+/// pass is computed at every column of the row and the even ones kept, which costs twice
+/// the arithmetic but stays contiguous.
 pub fn reduce(src: &[u32], sw: usize, sh: usize, dst: &mut [u32], tmp: &mut [u32]) {
-    const B: [u32; 5] = [1, 4, 6, 4, 1];
     let dw = sw.div_ceil(2);
     let dh = sh.div_ceil(2);
-    let (vp, rest) = tmp.split_at_mut(sw);
-    let vc = &mut rest[..sw];
+    if sw == 0 || sh == 0 || tmp.len() < 2 * (sw + 4) || src.len() < sw * sh || dst.len() < dw * dh
+    {
+        return;
+    }
+    // padded rows: two replicated columns on each side
+    let (vp, rest) = tmp.split_at_mut(sw + 4);
+    let (vc, _) = rest.split_at_mut(sw + 4);
+    let row = |yy: isize| {
+        let y = clamp_index(yy, sh);
+        &src[y * sw..(y + 1) * sw]
+    };
     for j in 0..dh {
-        vp.fill(0);
-        vc.fill(0);
-        for (k, &t) in B.iter().enumerate() {
-            let yy = clamp_index(2 * j as isize + k as isize - 2, sh);
-            let row = &src[yy * sw..(yy + 1) * sw];
-            for ((p, c), &s) in vp.iter_mut().zip(vc.iter_mut()).zip(row) {
-                // values ≤ 16·32767 < 2^20; the taint rides in bit 31
-                *p = (*p + t * (s & VALUE_MASK)) | (s & TAINT) << 16;
-                *c = (*c + t * ((s >> 16) & VALUE_MASK)) | ((s >> 16) & TAINT) << 16;
-            }
+        let y = 2 * j as isize;
+        let (r0, r1, r2, r3, r4) = (row(y - 2), row(y - 1), row(y), row(y + 1), row(y + 2));
+        let half = |q: u32, sh: u32| (q >> sh) & VALUE_MASK;
+        for (x, (p, c)) in vp[2..2 + sw]
+            .iter_mut()
+            .zip(vc[2..2 + sw].iter_mut())
+            .enumerate()
+        {
+            let (a, b, m, d, e) = (r0[x], r1[x], r2[x], r3[x], r4[x]);
+            // values ≤ 16·32767 < 2^20; the taint rides in bit 31
+            let t = (a | b | m | d | e) & (TAINT | TAINT << 16);
+            *p = (half(a, 0) + 4 * half(b, 0) + 6 * half(m, 0) + 4 * half(d, 0) + half(e, 0))
+                | (t & TAINT) << 16;
+            *c = (half(a, 16) + 4 * half(b, 16) + 6 * half(m, 16) + 4 * half(d, 16) + half(e, 16))
+                | (t >> 16 & TAINT) << 16;
+        }
+        for v in [&mut *vp, &mut *vc] {
+            let (first, last) = (v[2], v[sw + 1]);
+            v[0] = first;
+            v[1] = first;
+            v[sw + 2] = last;
+            v[sw + 3] = last;
         }
         let out = &mut dst[j * dw..(j + 1) * dw];
         for (i, o) in out.iter_mut().enumerate() {
-            let (mut a, mut b, mut ta, mut tb) = (0u32, 0u32, 0u32, 0u32);
-            for (k, &t) in B.iter().enumerate() {
-                let xx = clamp_index(2 * i as isize + k as isize - 2, sw);
-                let (p, c) = (vp[xx], vc[xx]);
-                a += t * (p & 0x7FFF_FFFF);
-                b += t * (c & 0x7FFF_FFFF);
-                ta |= p >> 31;
-                tb |= c >> 31;
+            let x = 2 * i;
+            let tap = |v: &[u32]| {
+                let m = 0x7FFF_FFFF;
+                let s = (v[x] & m)
+                    + 4 * (v[x + 1] & m)
+                    + 6 * (v[x + 2] & m)
+                    + 4 * (v[x + 3] & m)
+                    + (v[x + 4] & m);
+                let t = (v[x] | v[x + 1] | v[x + 2] | v[x + 3] | v[x + 4]) >> 31;
+                ((s + 128) >> 8) | t << 15
+            };
+            *o = tap(vp) | tap(vc) << 16;
+        }
+    }
+}
+
+/// Bytes [`opened_level1`] needs for a frame `w` wide and opening radius `r`.
+pub const fn open_bytes(w: usize, r: usize) -> usize {
+    (2 * (2 * r + 1) + 2 * 5 + 2) * w
+}
+
+/// Level 1 of the *despeckled* pyramid, straight from the raw frames: a grayscale
+/// opening (erosion then dilation over a (2r+1)² square) removes bright structures
+/// narrower than 2r+1 pixels, i.e. marine snow, while edges of larger structures stay
+/// where they are; the opened frames are then filtered with the binomial [1 4 6 4 1]/16
+/// both ways and sampled at even pixels, like [`reduce`]. Taint: an opened pixel at or
+/// above `saturation` anywhere in the 5×5 support (a saturated region too large to be
+/// snow).
+///
+/// Streaming: erosion rows go into a ring of 2r+1 rows, opened rows into a ring of 5, so
+/// the scratch is [`open_bytes`] (in `bytes`), never a frame. All arithmetic is u8/u16.
+///
+/// `specks`: the smoothed level-0 plane, a top-hat level τ and a reach R: every raw
+/// pixel more than τ above its opening (a bright speck: snow) taints its frame's half of
+/// the plane within R pixels, so the full-resolution solve ignores the snow too.
+#[allow(clippy::too_many_arguments)]
+pub fn opened_level1(
+    prev: &[u8],
+    cur: &[u8],
+    w: usize,
+    h: usize,
+    r: usize,
+    saturation: Option<u8>,
+    dst: &mut [u32],
+    bytes: &mut [u8],
+    mut specks: Option<(&mut [u32], u8, usize)>,
+) -> bool {
+    let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
+    let ne = 2 * r + 1;
+    if w < 2 || h < 2 || bytes.len() < open_bytes(w, r) || dst.len() < dw * dh {
+        return false;
+    }
+    if prev.len() < w * h || cur.len() < w * h {
+        return false;
+    }
+    let (e_ring, rest) = bytes.split_at_mut(2 * ne * w);
+    let (o_ring, rest) = rest.split_at_mut(2 * 5 * w);
+    let (t, rest) = rest.split_at_mut(w);
+    let t2 = &mut rest[..w];
+    let img = |k: usize| if k == 0 { prev } else { cur };
+    let mut next_e = 0usize;
+    let mut next_o = 0usize;
+    let mut vp = [0u16; BLOCK + 4];
+    let mut vc = [0u16; BLOCK + 4];
+    for j in 0..dh {
+        let need_o = (2 * j + 2).min(h - 1);
+        while next_o <= need_o {
+            let need_e = (next_o + r).min(h - 1);
+            while next_e <= need_e {
+                // erosion row: vertical then horizontal min
+                for k in 0..2 {
+                    let src = img(k);
+                    let y0 = next_e.saturating_sub(r);
+                    let y1 = (next_e + r).min(h - 1);
+                    t.copy_from_slice(&src[y0 * w..(y0 + 1) * w]);
+                    for yy in y0 + 1..=y1 {
+                        for (a, &b) in t.iter_mut().zip(&src[yy * w..(yy + 1) * w]) {
+                            *a = (*a).min(b);
+                        }
+                    }
+                    let slot = (k * ne + next_e % ne) * w;
+                    hfilter::<false>(t, r, &mut e_ring[slot..slot + w]);
+                }
+                next_e += 1;
             }
-            *o = ((a + 128) >> 8) | ta << 15 | ((b + 128) >> 8) << 16 | tb << 31;
+            // opened row: vertical then horizontal max over the erosion ring
+            for k in 0..2 {
+                let y0 = next_o.saturating_sub(r);
+                let y1 = (next_o + r).min(h - 1);
+                let slot = |yy: usize| (k * ne + yy % ne) * w;
+                t.copy_from_slice(&e_ring[slot(y0)..slot(y0) + w]);
+                for yy in y0 + 1..=y1 {
+                    for (a, &b) in t.iter_mut().zip(&e_ring[slot(yy)..slot(yy) + w]) {
+                        *a = (*a).max(b);
+                    }
+                }
+                let o = (k * 5 + next_o % 5) * w;
+                hfilter::<true>(t, r, &mut o_ring[o..o + w]);
+                if let Some((plane, tau, reach)) = specks.as_mut() {
+                    let raw = &img(k)[next_o * w..(next_o + 1) * w];
+                    let mut any = false;
+                    for ((m, &a), &b) in t.iter_mut().zip(raw).zip(&o_ring[o..o + w]) {
+                        *m = (a.saturating_sub(b) > *tau) as u8;
+                        any |= *m != 0;
+                    }
+                    if any {
+                        mark_specks(t, t2, w, h, next_o, *reach, k, plane);
+                    }
+                }
+            }
+            next_o += 1;
+        }
+        // binomial reduce of opened rows 2j−2 ..= 2j+2 into level-1 row j
+        let out = &mut dst[j * dw..(j + 1) * dw];
+        for k in 0..2 {
+            let rows: [&[u8]; 5] = core::array::from_fn(|q| {
+                let yy = clamp_index(2 * j as isize + q as isize - 2, h);
+                let o = (k * 5 + yy % 5) * w;
+                &o_ring[o..o + w]
+            });
+            let mut x0 = 0;
+            while x0 < w {
+                // level-0 columns x0 .. x1 (even x0); local index = column − (x0 − 2)
+                let x1 = (x0 + BLOCK).min(w);
+                let v = if k == 0 { &mut vp } else { &mut vc };
+                let lo = x0.saturating_sub(2);
+                let hi = (x1 + 2).min(w);
+                let off = 2 - (x0 - lo);
+                let span = hi - lo;
+                for (q, ((((&a, &b), &c), &d), &e)) in v[off..off + span].iter_mut().zip(
+                    rows[0][lo..hi]
+                        .iter()
+                        .zip(&rows[1][lo..hi])
+                        .zip(&rows[2][lo..hi])
+                        .zip(&rows[3][lo..hi])
+                        .zip(&rows[4][lo..hi]),
+                ) {
+                    *q = a as u16 + 4 * b as u16 + 6 * c as u16 + 4 * d as u16 + e as u16;
+                }
+                for q in 0..off {
+                    v[q] = v[off];
+                }
+                for q in off + span..x1 - x0 + 4 {
+                    v[q] = v[off + span - 1];
+                }
+                for (i, x) in (x0..x1).step_by(2).enumerate() {
+                    let q = x - x0;
+                    // ≤ 16·4080 = 65280: value·256, halved to 8.7 fixed point
+                    let s = v[q] as u32
+                        + 4 * v[q + 1] as u32
+                        + 6 * v[q + 2] as u32
+                        + 4 * v[q + 3] as u32
+                        + v[q + 4] as u32;
+                    let val = (s + 1) >> 1;
+                    if let Some(o) = out.get_mut(x0 / 2 + i) {
+                        *o = if k == 0 {
+                            (*o & 0xFFFF_0000) | val
+                        } else {
+                            (*o & 0xFFFF) | val << 16
+                        };
+                    }
+                }
+                x0 = x1;
+            }
+            if let Some(sat) = saturation {
+                // column maxima of the five rows, then the 5-wide window at even columns
+                t.copy_from_slice(rows[0]);
+                for rr in &rows[1..] {
+                    for (a, &b) in t.iter_mut().zip(rr.iter()) {
+                        *a = (*a).max(b);
+                    }
+                }
+                if t.iter().fold(0u8, |m, &v| m.max(v)) >= sat {
+                    for (i, o) in out.iter_mut().enumerate() {
+                        let x = 2 * i;
+                        let hot = (x.saturating_sub(2)..(x + 3).min(w)).any(|c| t[c] >= sat);
+                        if hot {
+                            *o |= TAINT << (16 * k);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    true
+}
+
+/// ORs the taint of image `k` (0 previous, 1 current) into the plane rows `y ± reach`
+/// wherever the 0/1 row `m`, dilated by `reach`, is set (`m` is dilated in place,
+/// `tmp` is a w-byte scratch row).
+#[allow(clippy::too_many_arguments)]
+fn mark_specks(
+    m: &mut [u8],
+    tmp: &mut [u8],
+    w: usize,
+    h: usize,
+    y: usize,
+    reach: usize,
+    k: usize,
+    plane: &mut [u32],
+) {
+    let n = w.min(m.len()).min(tmp.len());
+    tmp[..n].copy_from_slice(&m[..n]);
+    hfilter::<true>(&tmp[..n], reach, &mut m[..n]);
+    let bit = TAINT << (16 * k);
+    for yy in y.saturating_sub(reach)..=(y + reach).min(h - 1) {
+        let Some(row) = plane.get_mut(yy * w..(yy + 1) * w) else {
+            return;
+        };
+        // branch-free: the flag (0/1) becomes an all-zeros or all-ones mask
+        for (p, &f) in row.iter_mut().zip(m.iter()) {
+            *p |= bit & 0u32.wrapping_sub(f as u32);
+        }
+    }
+}
+
+/// Horizontal min (`MAX` = false) or max filter of radius `r`, borders replicated.
+fn hfilter<const MAX: bool>(src: &[u8], r: usize, dst: &mut [u8]) {
+    let w = src.len().min(dst.len());
+    let pick = |a: u8, b: u8| if MAX { a.max(b) } else { a.min(b) };
+    if w <= 2 * r {
+        for x in 0..w {
+            let mut m = src[x];
+            for d in 1..=r {
+                m = pick(m, pick(src[x.saturating_sub(d)], src[(x + d).min(w - 1)]));
+            }
+            dst[x] = m;
+        }
+        return;
+    }
+    // interior: 2r + 1 shifted slices
+    let n = w - 2 * r;
+    dst[r..r + n].copy_from_slice(&src[..n]);
+    for k in 1..=2 * r {
+        for (o, &v) in dst[r..r + n].iter_mut().zip(&src[k..k + n]) {
+            *o = pick(*o, v);
+        }
+    }
+    for x in (0..r).chain(w - r..w) {
+        let mut m = src[x];
+        for d in 1..=r {
+            m = pick(m, pick(src[x.saturating_sub(d)], src[(x + d).min(w - 1)]));
+        }
+        dst[x] = m;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::vec;
+
+    /// The reference for [`smooth_level0`]'s values: the same integer taps in f64, borders
+    /// replicated, in gray levels.
+    fn naive_smooth(img: &[u8], w: usize, h: usize, kernel: &Kernel) -> std::vec::Vec<f64> {
+        let r = kernel.radius as isize;
+        let mut t = std::vec![0f64; w * h];
+        let mut o = std::vec![0f64; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let mut s = 0.0;
+                for k in -r..=r {
+                    let yy = clamp_index(y as isize + k, h);
+                    s += kernel.taps[(k + r) as usize] as f64 * img[yy * w + x] as f64;
+                }
+                t[y * w + x] = s / 256.0;
+            }
+        }
+        for y in 0..h {
+            for x in 0..w {
+                let mut s = 0.0;
+                for k in -r..=r {
+                    let xx = clamp_index(x as isize + k, w);
+                    s += kernel.taps[(k + r) as usize] as f64 * t[y * w + xx];
+                }
+                o[y * w + x] = s / 256.0;
+            }
+        }
+        o
+    }
+
+    /// Deterministic pseudo-random bytes.
+    fn noise(n: usize, seed: u32) -> std::vec::Vec<u8> {
+        let mut s = seed.wrapping_mul(2_654_435_761) | 1;
+        (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 17;
+                s ^= s << 5;
+                (s >> 24) as u8
+            })
+            .collect()
+    }
+
+    #[test]
+    fn smoothing_matches_naive_reference_within_rounding() {
+        // widths around the block size exercise the block seams and clamped borders
+        for (w, h, sigma) in [(9, 8, 0.5), (131, 20, 1.0), (300, 13, 2.0), (256, 9, 1.3)] {
+            let a = noise(w * h, 1);
+            let b = noise(w * h, 2);
+            let k = Kernel::gaussian(sigma);
+            let mut plane = vec![0u32; w * h];
+            let mut tmp = vec![0u32; 2 * w];
+            let mut flags = vec![0u8; 4 * w + 2 * h];
+            smooth_level0(&a, &b, w, h, &k, None, &mut plane, &mut tmp, &mut flags);
+            let (ra, rb) = (naive_smooth(&a, w, h, &k), naive_smooth(&b, w, h, &k));
+            for i in 0..w * h {
+                let pa = (plane[i] & VALUE_MASK) as f64 / 128.0;
+                let pb = ((plane[i] >> 16) & VALUE_MASK) as f64 / 128.0;
+                // truncation < 1/128 per tap plus the vertical pass's rounding
+                let tol = (2 * k.radius + 2) as f64 / 128.0;
+                assert!(
+                    (pa - ra[i]).abs() <= tol,
+                    "{w}x{h} σ{sigma} px {i}: {pa} vs {}",
+                    ra[i]
+                );
+                assert!(
+                    (pb - rb[i]).abs() <= tol,
+                    "{w}x{h} σ{sigma} px {i}: {pb} vs {}",
+                    rb[i]
+                );
+                assert_eq!(plane[i] & (TAINT | TAINT << 16), 0);
+            }
+        }
+    }
+
+    #[test]
+    fn kernel_taps_sum_to_256_and_are_symmetric() {
+        for s in [0.5f32, 0.8, 1.0, 1.5, 2.0] {
+            let k = Kernel::gaussian(s);
+            let t = &k.taps[..2 * k.radius + 1];
+            assert_eq!(t.iter().sum::<u32>(), 256, "σ {s}");
+            assert!(t.iter().zip(t.iter().rev()).all(|(a, b)| a == b));
+            assert!(t[k.radius] < 256);
+        }
+    }
+
+    #[test]
+    fn saturated_pixel_taints_its_reach_in_its_own_frame_only() {
+        let (w, h) = (40, 30);
+        let mut a = vec![100u8; w * h];
+        let b = vec![100u8; w * h];
+        a[15 * w + 20] = 255;
+        let k = Kernel::gaussian(1.0);
+        let reach = k.radius + 1;
+        let mut plane = vec![0u32; w * h];
+        let mut tmp = vec![0u32; 2 * w];
+        let mut flags = vec![0u8; 4 * w + 2 * h];
+        smooth_level0(
+            &a,
+            &b,
+            w,
+            h,
+            &k,
+            Some(250),
+            &mut plane,
+            &mut tmp,
+            &mut flags,
+        );
+        for y in 0..h {
+            for x in 0..w {
+                let near = x.abs_diff(20) <= reach && y.abs_diff(15) <= reach;
+                let p = plane[y * w + x];
+                assert_eq!(p & TAINT != 0, near, "({x},{y})");
+                assert_eq!(p & (TAINT << 16), 0);
+            }
+        }
+    }
+
+    #[test]
+    fn reduce_keeps_constant_and_propagates_taint() {
+        let (w, h) = (21, 17);
+        let mut src = vec![(77 * 128) | ((33 * 128) << 16); w * h];
+        src[8 * w + 10] |= TAINT << 16;
+        let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
+        let mut dst = vec![0u32; dw * dh];
+        let mut tmp = vec![0u32; 2 * (w + 4)];
+        reduce(&src, w, h, &mut dst, &mut tmp);
+        for j in 0..dh {
+            for i in 0..dw {
+                let d = dst[j * dw + i];
+                assert_eq!(d & VALUE_MASK, 77 * 128);
+                assert_eq!((d >> 16) & VALUE_MASK, 33 * 128);
+                // level-1 (i, j) covers level-0 columns 2i−2..2i+2
+                let near = (2 * i).abs_diff(10) <= 2 && (2 * j).abs_diff(8) <= 2;
+                assert_eq!(d & (TAINT << 16) != 0, near, "({i},{j})");
+            }
+        }
+    }
+
+    #[test]
+    fn despeckle_removes_a_flake_and_marks_it_at_full_resolution() {
+        let (w, h) = (48, 40);
+        let mut a = vec![40u8; w * h];
+        let b = vec![40u8; w * h];
+        // a 3x3 flake in the previous frame, and a 12x12 bright block in both
+        for y in 18..21 {
+            for x in 10..13 {
+                a[y * w + x] = 200;
+            }
+        }
+        let mut plane0 = vec![0u32; w * h];
+        let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
+        let mut l1 = vec![0u32; dw * dh];
+        let mut bytes = vec![0u8; open_bytes(w, 2)];
+        assert!(opened_level1(
+            &a,
+            &b,
+            w,
+            h,
+            2,
+            None,
+            &mut l1,
+            &mut bytes,
+            Some((&mut plane0, 20, 3))
+        ));
+        // level 1 no longer sees the flake
+        for (i, &p) in l1.iter().enumerate() {
+            assert_eq!(p & VALUE_MASK, 40 * 128, "level-1 pixel {i}");
+        }
+        // the full-resolution plane is tainted around it, in the previous frame's half only
+        for y in 0..h {
+            for x in 0..w {
+                let near = (10..13).any(|fx: usize| fx.abs_diff(x) <= 3)
+                    && (18..21).any(|fy: usize| fy.abs_diff(y) <= 3);
+                assert_eq!(plane0[y * w + x] & TAINT != 0, near, "({x},{y})");
+                assert_eq!(plane0[y * w + x] & (TAINT << 16), 0);
+            }
         }
     }
 }

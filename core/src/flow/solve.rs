@@ -50,6 +50,37 @@ pub fn solve6(mut n: [[f32; 6]; 6], mut b: [f32; 6]) -> Option<[f32; 6]> {
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
+/// √(max over the four corners of Jᵀ N⁻¹ J) for the displacement (vx, vy) of eq. 2.1 at
+/// the corners (±a/2, ±b/2) of a frame `a`×`b` in the solve's scaled coordinates: the
+/// standard deviation of a corner's displacement per unit residual standard deviation.
+/// Infinite when N is singular.
+pub fn corner_sigma(n: &[[f32; 6]; 6], a: f32, b: f32) -> f32 {
+    let mut worst = 0f32;
+    for (x, y) in [
+        (0.5 * a, 0.5 * b),
+        (-0.5 * a, 0.5 * b),
+        (0.5 * a, -0.5 * b),
+        (-0.5 * a, -0.5 * b),
+    ] {
+        // vx = f0 + (f2 + f4)x + (f5 − f3)y,  vy = f1 + (f5 + f3)x + (f2 − f4)y
+        let jx = [1.0, 0.0, x, -y, x, y];
+        let jy = [0.0, 1.0, y, x, -y, x];
+        let mut var = 0.0;
+        for j in [jx, jy] {
+            match solve6(*n, j) {
+                Some(z) => var += j.iter().zip(&z).map(|(a, b)| a * b).sum::<f32>(),
+                None => return f32::INFINITY,
+            }
+        }
+        worst = worst.max(var);
+    }
+    if worst.is_finite() && worst >= 0.0 {
+        math::sqrt(worst)
+    } else {
+        f32::INFINITY
+    }
+}
+
 /// Reciprocal condition number λmin/λmax of the Jacobi-equilibrated symmetric matrix
 /// (0 when a diagonal entry is zero or anything is not finite).
 pub fn rcond(n: &[[f32; 6]; 6]) -> f32 {
