@@ -247,6 +247,7 @@ pub fn render_case(c: &Case) -> (Vec<u8>, Vec<u8>) {
     let mut b = vec![0.0; W * H];
     render(&scene, &Affine::IDENTITY, &mut a);
     render(&scene, &c.truth.inverse().unwrap(), &mut b);
+    // SEED_OFFSET=n renders the same cases with other noise and snow (robustness checks)
     let off: u64 = std::env::var("SEED_OFFSET")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -271,11 +272,7 @@ pub fn render_case(c: &Case) -> (Vec<u8>, Vec<u8>) {
         add_snow(&mut a, &flakes0);
         add_snow(&mut b, &flakes1);
     }
-    let noise = std::env::var("NOISE")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(2.0);
-    (quantise(&a, &mut rng, noise), quantise(&b, &mut rng, noise))
+    (quantise(&a, &mut rng, 2.0), quantise(&b, &mut rng, 2.0))
 }
 
 pub fn fixture_dir() -> PathBuf {
@@ -308,13 +305,13 @@ pub fn run_flow(a: &[u8], b: &[u8], w: usize, h: usize, p: &FlowParams) -> Est {
 pub fn run_one_step(a: &[u8], b: &[u8], w: usize, h: usize) -> Est {
     let mut words = vec![0u32; scratch_words(w, h)];
     let mut bytes = vec![0u8; w * h];
-    match one_step(
-        view(a, w, h),
-        view(b, w, h),
-        &FlowParams::DEFAULT,
-        &mut words,
-        &mut bytes,
-    ) {
+    // the raw thesis estimate: no uncertainty or misfit check, to report its error
+    let p = FlowParams {
+        max_uncertainty: 1e6,
+        max_misfit: 1e6,
+        ..FlowParams::DEFAULT
+    };
+    match one_step(view(a, w, h), view(b, w, h), &p, &mut words, &mut bytes) {
         Ok((_, m, _)) => Est {
             map: Some(m),
             reason: NoMotion::None,
