@@ -7,10 +7,11 @@
 //! The machine is shared, so next to criterion's wall-clock group (`flow_340x185`)
 //! the same functions are timed in *thread CPU time* (`flow_340x185_cpu`), read from
 //! `/proc/thread-self/schedstat` (nanoseconds on the CPU): time the thread spent
-//! waiting for a core while others ran is not counted. Off Linux only wall time runs.
+//! waiting for a core while others ran is not counted. It advances at scheduler events,
+//! so that group takes 30 equal samples of ≈ 0.2 s. Off Linux only wall time runs.
 
 use criterion::measurement::{Measurement, ValueFormatter, WallTime};
-use criterion::{black_box, BenchmarkGroup, Criterion};
+use criterion::{black_box, BenchmarkGroup, Criterion, SamplingMode};
 use snowline_core::flow::{one_step, scratch_words, Flow, FlowParams};
 use snowline_core::image::ImageView;
 use snowline_core::math;
@@ -207,6 +208,11 @@ fn main() {
             .with_measurement(CpuTime(WallTime))
             .configure_from_args();
         let mut g = c.benchmark_group("flow_340x185_cpu");
+        // the kernel advances a thread's schedstat at scheduler events only: equal,
+        // long samples (≈ 0.2 s each) keep that granularity out of the figures
+        g.sampling_mode(SamplingMode::Flat)
+            .sample_size(30)
+            .measurement_time(std::time::Duration::from_secs(6));
         run(&mut g);
         g.finish();
     }
