@@ -68,16 +68,29 @@ fn steps_only() -> bool {
     else {
         return false;
     };
+    let var = |k: &str, d: usize| {
+        std::env::var(k)
+            .ok()
+            .and_then(|s| s.parse::<usize>().ok())
+            .unwrap_or(d)
+    };
+    // SNOWLINE_TRACK_N trackers (default 32) on a SNOWLINE_TRACK_W x SNOWLINE_TRACK_H frame
+    let (trackers, w, h) = (
+        var("SNOWLINE_TRACK_N", 32).clamp(1, 32),
+        var("SNOWLINE_TRACK_W", 340),
+        var("SNOWLINE_TRACK_H", 185),
+    );
     let p = TrackParams::DEFAULT;
-    let (px, dets) = scene::bars(340, 185, 16);
-    let img = ImageView::new(&px, 340, 185).unwrap();
-    let mut pool = warmed(img, &dets, &p);
+    let (px, dets) = scene::bars(w, h, 16);
+    let dets = &dets[..trackers];
+    let img = ImageView::new(&px, w, h).unwrap();
+    let mut pool = warmed(img, dets, &p);
     let mut out = Tracks::new();
     for _ in 0..n {
         pool.step(
             &GaborScorer { img, params: GP },
             &STILL,
-            &dets,
+            dets,
             &p,
             1,
             &mut out,
