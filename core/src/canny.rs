@@ -220,6 +220,7 @@ fn f(v: u32) -> f32 {
 
 /// Step 1: the smoothed image as f32 bits in `a[..w*h]`; `b` holds the padded row, then
 /// the ring of the last r + 1 rows of the in-place vertical pass.
+#[inline(never)]
 fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u32]) {
     let (k, r) = kernel(sigma);
     let n = w * h;
@@ -263,12 +264,12 @@ fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u3
                 *o = v.to_bits();
             }
         }
-        // renormalise the border columns (missing pixels count as absent, not as 0)
-        for (x, &sc) in colscale.iter().enumerate().take(r.min(w)) {
+        // renormalise the border columns (missing pixels count as absent, not as 0);
+        // column x and column w − 1 − x share a scale, and each is scaled once even
+        // when the frame is narrower than 2r
+        for x in (0..r.min(w)).chain(r.max(w.saturating_sub(r))..w) {
+            let sc = colscale.get(x.min(w - 1 - x)).copied().unwrap_or(1.0);
             if let Some(o) = dst.get_mut(x) {
-                *o = (f(*o) * sc).to_bits();
-            }
-            if let Some(o) = dst.get_mut(w - 1 - x) {
                 *o = (f(*o) * sc).to_bits();
             }
         }
@@ -397,6 +398,7 @@ fn direction_table() -> [u8; 256] {
 /// replace the smoothed image in `a`, row by row; `b` keeps the two original rows the
 /// next row needs and the row's gx, gy (4·w words). Sector bytes go to `sec`. Fills the
 /// histogram of f32 exponents when `hist` is given; returns the largest magnitude.
+#[inline(never)]
 fn gradient(
     a: &mut [u32],
     b: &mut [u32],
@@ -491,6 +493,7 @@ fn gradient(
 /// `not_edges`·n, + 1) / 64 · max. That bin is the bin of the r-th smallest magnitude,
 /// r = ⌊not_edges·n⌋ + 1, found exactly by a radix select on the f32 bits (`hist` holds
 /// the exponents' counts) with at most two more passes.
+#[inline(never)]
 fn auto_high(mags: &[u32], hist: &[u32], h2: &mut [u32], max: f32, not_edges: f32) -> f32 {
     let n = mags.len();
     if n == 0 || max.is_nan() || max <= 0.0 {
@@ -556,6 +559,7 @@ fn fast_atan_unit(t: f32) -> f32 {
 /// Step 5: keeps the WEAK/STRONG pixels of `edges` 8-connected to a STRONG one (as
 /// [`EDGE`] | direction) and clears the rest; returns the number kept. `stack` must hold
 /// one word per pixel of `edges`, and no candidate may lie on the frame's border.
+#[inline(never)]
 fn hysteresis(edges: &mut [u8], w: usize, stack: &mut [u32]) -> u32 {
     let n = edges.len();
     let mut stack_len = 0usize;
@@ -594,13 +598,12 @@ fn hysteresis(edges: &mut [u8], w: usize, stack: &mut [u32]) -> u32 {
             }
         }
     }
+    // branch-free, so it vectorises
     let mut count = 0u32;
     for e in edges.iter_mut() {
-        if *e & STATE_MASK == EDGE {
-            count += 1;
-        } else {
-            *e = 0;
-        }
+        let keep = *e & STATE_MASK == EDGE;
+        count += keep as u32;
+        *e = if keep { *e } else { 0 };
     }
     count
 }
@@ -812,6 +815,45 @@ mod tests {
                 "({x},{y}) {got} vs {}",
                 num / den
             );
+        }
+    }
+
+    #[test]
+    fn smoothing_keeps_a_flat_frame_narrower_than_the_kernel_flat() {
+        // 10 px wide, r = 12: every column is a border column on both sides and must
+        // be renormalised once, not twice
+        const WW: usize = 10;
+        let img = [90u8; WW * 30];
+        let mut words = [0u32; scratch_words(WW, 30)];
+        let (a, b) = words.split_at_mut(WW * 30);
+        smooth(&img, WW, 30, 3.0, a, b);
+        for &v in a.iter() {
+            assert!(
+                math::abs(f32::from_bits(v) - 90.0) < 1e-3,
+                "{}",
+                f32::from_bits(v)
+            );
+        }
+    }
+
+    #[test]
+    fn smoothing_a_smooth_ramp_is_within_a_hundredth_of_exact() {
+        // a symmetric, normalised kernel reproduces a linear ramp away from the borders
+        let mut img = [0u8; W * H];
+        for y in 0..H {
+            for x in 0..W {
+                img[y * W + x] = (40 + 2 * x + y) as u8;
+            }
+        }
+        let mut words = [0u32; scratch_words(W, H)];
+        let (a, b) = words.split_at_mut(W * H);
+        smooth(&img, W, H, 3.0, a, b);
+        for y in 12..H - 12 {
+            for x in 12..W - 12 {
+                let got = f32::from_bits(a[y * W + x]);
+                let want = img[y * W + x] as f32;
+                assert!(math::abs(got - want) < 0.01, "({x},{y}) {got} vs {want}");
+            }
         }
     }
 

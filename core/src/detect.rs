@@ -14,8 +14,8 @@
 //!
 //! **Defaults for 340x185** (the thesis gives σ, the bins and γdetect; the rest are
 //! choices checked by the synthetic-bar and snow tests in `tests/tests/detector.rs` and
-//! explained in `docs/detector.md`): `min_votes` 15 and `min_length` 15 px (a line must
-//! span 4% of the width), `fill_gap` 5 px, at most 40 peaks, suppression ±1 bin (a
+//! explained in `docs/detector.md`): `min_votes` 20 and `min_length` 20 px (a line must
+//! span 6% of the width), `fill_gap` 5 px, at most 40 peaks, suppression ±1 bin (a
 //! bar 6 px wide still yields both edges), votes within ±10° of each pixel's gradient.
 //!
 //! **Cost.** One Canny run (a fixed number of passes over the frame), one accumulator

@@ -268,6 +268,22 @@ impl<'a> Geom<'a> {
         (v.max(0) as usize).min(self.n_rho - 1)
     }
 
+    /// One vote of pixel (x, y) in each θ bin of `from..from + count` (no wrap), ρ bins
+    /// exactly as [`Geom::rho_bin`] computes them.
+    #[inline]
+    fn vote(&self, acc: &mut [u32], from: usize, count: usize, x: usize, y: usize) {
+        let xc2 = 2 * x as i32 - self.w1;
+        let yc2 = 2 * y as i32 - self.h1;
+        let top = self.n_rho - 1;
+        let rows = acc.chunks_exact_mut(self.n_rho).skip(from).take(count);
+        for (row, e) in rows.zip(self.tab.chunks_exact(4).skip(from)) {
+            let v = (xc2 * e[0] as i32 + yc2 * e[1] as i32 + self.off) >> 16;
+            if let Some(a) = row.get_mut((v.max(0) as usize).min(top)) {
+                *a += 1;
+            }
+        }
+    }
+
     /// Whether θ bin `t` is in the window of direction bin `d`.
     #[inline]
     fn in_window(&self, d: u8, t: usize) -> bool {
@@ -334,16 +350,10 @@ pub fn segments(
                 continue;
             }
             let (s, cnt) = g.window(canny::direction(e));
-            for j in 0..cnt {
-                let mut t = s + j;
-                if t >= g.n_theta {
-                    t -= g.n_theta;
-                }
-                let r = g.rho_bin(t, x, y);
-                if let Some(a) = acc.get_mut(t * g.n_rho + r) {
-                    *a += 1;
-                }
-            }
+            // the window wraps at 180°: θ bins s.. then 0..
+            let first = cnt.min(g.n_theta - s);
+            g.vote(acc, s, first, x, y);
+            g.vote(acc, 0, cnt - first, x, y);
             c.votes = c.votes.saturating_add(cnt as u32);
         }
     }
@@ -449,6 +459,7 @@ pub fn segments(
 }
 
 /// The pixels whose vote for θ bin `t` fell in ρ bin `r`.
+#[derive(Clone, Copy)]
 struct Band<'a> {
     g: &'a Geom<'a>,
     t: usize,
@@ -464,7 +475,12 @@ struct Band<'a> {
     da: f32,
     /// Largest minor coordinate.
     minor_max: f32,
+    /// Slack of [`Band::cross_range`] (px).
+    slack: f32,
 }
+
+/// Slack of the band walk each side of the band's float edges (px).
+const SLACK: f32 = 0.125;
 
 impl<'a> Band<'a> {
     fn new(g: &'a Geom<'a>, t: usize, r: usize, ct: f32, st: f32, w: usize, h: usize) -> Self {
@@ -490,6 +506,7 @@ impl<'a> Band<'a> {
             b0: (hi + c_major * cm) / denom + c_minor,
             da,
             minor_max: extent as f32 - 1.0,
+            slack: SLACK,
         }
     }
 }
@@ -568,19 +585,21 @@ impl Band<'_> {
     }
 
     /// The minor-axis range (inclusive) holding the band's pixels at major-axis
-    /// coordinate `s`, with a pixel of slack each side.
+    /// coordinate `s`, with [`SLACK`] px of slack each side (membership is decided
+    /// exactly by `member`; the slack only has to cover the difference between the
+    /// float band edges and the fixed-point ρ bins, under 0.02 px).
     fn cross_range(&self, s: usize) -> (usize, usize) {
         let s = s as f32;
         let a = self.a0 + s * self.da;
         let b = self.b0 + s * self.da;
         let (a, b) = if a <= b { (a, b) } else { (b, a) };
-        // one pixel of slack each side: membership is decided exactly by `member`
-        // (clamped to ≥ 0 first, so the casts floor)
-        let from = math::clamp(a - 1.0, 0.0, self.minor_max) as usize;
-        let to = math::clamp(b + 2.0, 0.0, self.minor_max) as usize;
+        // clamped to ≥ 0 first, so the casts floor
+        let from = math::clamp(a - self.slack, 0.0, self.minor_max) as usize;
+        let to = math::clamp(b + self.slack, 0.0, self.minor_max) as usize;
         (from, to)
     }
 
+    #[inline(never)]
     fn extract(
         &self,
         edges: &mut [u8],
@@ -614,6 +633,7 @@ impl Band<'_> {
         }
     }
 
+    #[inline(never)]
     fn close(
         &self,
         run: &Run,
@@ -648,6 +668,7 @@ impl Band<'_> {
 }
 
 /// Step 4: merges segments of one edge, longest first.
+#[inline(never)]
 fn merge(segs: &mut Segments, p: &HoughParams, c: &mut HoughCounters) {
     segs.sort_unstable_by(|a, b| {
         b.length()
@@ -905,5 +926,53 @@ mod tests {
             segments(&mut edges, W, H, &p, &mut words, &mut out),
             Err(HoughError::BadBins)
         );
+    }
+
+    /// (count, index sum) of the band's members found by walking with `slack`.
+    fn walk(band: &Band, edges: &[u8], slack: f32) -> (u32, u64) {
+        let b = Band { slack, ..*band };
+        let (mut n, mut sum) = (0u32, 0u64);
+        let major = if b.along_x() { b.w } else { b.h };
+        for s in 0..major {
+            let (from, to) = b.cross_range(s);
+            for m in from..=to {
+                let (x, y) = if b.along_x() { (s, m) } else { (m, s) };
+                let i = y * b.w + x;
+                if b.member(edges[i], x, y) {
+                    n += 1;
+                    sum += i as u64;
+                }
+            }
+        }
+        (n, sum)
+    }
+
+    #[test]
+    fn tight_band_walk_finds_the_same_members_as_a_wide_one() {
+        // every pixel an edge with a random direction: every bin's band is full
+        let mut edges = [0u8; W * H];
+        let mut rng = 7u32;
+        for e in edges.iter_mut() {
+            rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
+            *e = EDGE | ((rng >> 26) as u8 & 0x3F);
+        }
+        let p = HoughParams {
+            dir_window: 90.0,
+            ..HoughParams::DEFAULT
+        };
+        let (n_theta, n_rho) = dims(W, H, &p).unwrap();
+        let mut tab = [0u32; 4 * THETA_BINS_MAX];
+        let g = Geom::new(W, H, &p, &mut tab);
+        let mut total = 0;
+        for t in 0..n_theta {
+            for r in (0..n_rho).step_by(3) {
+                let (ct, st) = g.cos_sin(t);
+                let band = Band::new(&g, t, r, ct, st, W, H);
+                let tight = walk(&band, &edges, SLACK);
+                assert_eq!(tight, walk(&band, &edges, 2.0), "θ bin {t}, ρ bin {r}");
+                total += tight.0;
+            }
+        }
+        assert!(total > 10_000, "{total}");
     }
 }
