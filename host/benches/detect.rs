@@ -262,6 +262,35 @@ fn main() {
         ..params
     };
     let probe = snowline_core::geometry::Line::new(60.0, 70.0, 280.0, 105.0);
+    // worst cases (tests/tests/detector.rs checks their counters)
+    let mut s = 77u64;
+    let noise: Vec<u8> = (0..PIX)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 24) as u8
+        })
+        .collect();
+    let checker: Vec<u8> = (0..PIX)
+        .map(|i| {
+            if ((i % W) / 8 + (i / W) / 8) % 2 == 0 {
+                255
+            } else {
+                0
+            }
+        })
+        .collect();
+    for (name, f) in [("uniform noise", &noise), ("8 px checkerboard", &checker)] {
+        let c = detect::detect(
+            ImageView::new(f, W, H).unwrap(),
+            &params,
+            &mut words,
+            &mut bytes,
+            &mut out,
+        );
+        println!("{name}: {c:?}");
+    }
     let rows: Vec<(&str, f64)> = vec![
         (
             "detect, snow frame",
@@ -326,6 +355,30 @@ fn main() {
             }) / 100.0,
         ),
         (
+            "worst case: uniform noise",
+            median_us(200, || {
+                detect::detect(
+                    ImageView::new(black_box(&noise), W, H).unwrap(),
+                    &params,
+                    &mut words,
+                    &mut bytes,
+                    &mut out,
+                );
+            }),
+        ),
+        (
+            "worst case: 8 px checkerboard",
+            median_us(200, || {
+                detect::detect(
+                    ImageView::new(black_box(&checker), W, H).unwrap(),
+                    &params,
+                    &mut words,
+                    &mut bytes,
+                    &mut out,
+                );
+            }),
+        ),
+        (
             "baseline: detect voting all theta (MATLAB hough)",
             median_us(200, || {
                 detect::detect(black_box(img), &all_theta, &mut words, &mut bytes, &mut out);
@@ -342,4 +395,86 @@ fn main() {
     for (name, us) in &rows {
         println!("{name:<52} {us:>10.2}   ({:.2}x whole)", us / whole);
     }
+    opencv_ratio(&snow, &params, &mut words, &mut bytes, &mut out);
+}
+
+/// The issue's bar in the same command: the whole detector on the snowy frame against
+/// OpenCV's GaussianBlur(σ = 3) + Canny + HoughLinesP on the same frame with the same
+/// thresholds (`fixtures/bench/opencv_detect.py`, one thread), ours timed before and
+/// after theirs. Skipped with a note when python3 or OpenCV is missing.
+fn opencv_ratio(
+    snow: &[u8],
+    params: &DetectParams,
+    words: &mut [u32],
+    bytes: &mut [u8],
+    out: &mut Detections,
+) {
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/bench/opencv_detect.py");
+    let png = std::env::temp_dir().join(format!("snowline-detect-{}.png", std::process::id()));
+    if image::GrayImage::from_raw(W as u32, H as u32, snow.to_vec())
+        .and_then(|i| i.save(&png).ok())
+        .is_none()
+    {
+        println!("\nOpenCV baseline skipped: cannot write {}", png.display());
+        return;
+    }
+    let st = canny::canny(snow, W, H, &params.canny, words, bytes).unwrap();
+    let img = ImageView::new(snow, W, H).unwrap();
+    let mut ours = || {
+        median_us(400, || {
+            detect::detect(black_box(img), params, words, bytes, out);
+        })
+    };
+    let before = ours();
+    let res = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&png)
+        .arg(st.low.to_string())
+        .arg(st.high.to_string())
+        .args(["--min-votes", &params.hough.min_votes.to_string()])
+        .args(["--min-length", &params.hough.min_length.to_string()])
+        .args(["--fill-gap", &params.hough.fill_gap.to_string()])
+        .output();
+    let after = ours();
+    let _ = std::fs::remove_file(&png);
+    let theirs = match res {
+        Ok(o) if o.status.success() => String::from_utf8_lossy(&o.stdout).to_string(),
+        Ok(o) => {
+            println!(
+                "\nOpenCV baseline skipped: {}",
+                String::from_utf8_lossy(&o.stderr).trim()
+            );
+            return;
+        }
+        Err(e) => {
+            println!("\nOpenCV baseline skipped: python3: {e}");
+            return;
+        }
+    };
+    let field = |k: &str| -> Option<f64> {
+        let i = theirs.find(&format!("\"{k}\": "))? + k.len() + 4;
+        theirs[i..].split([',', '}']).next()?.trim().parse().ok()
+    };
+    let (Some(cv_ms), Some(cv_edges), Some(cv_segs)) =
+        (field("median_ms"), field("edge_pixels"), field("segments"))
+    else {
+        println!("\nOpenCV baseline printed no timing: {theirs}");
+        return;
+    };
+    let ours_ms = 0.5 * (before + after) / 1000.0;
+    println!(
+        "\nsame command, snowy frame, thresholds low {:.3} high {:.3}:\n  \
+         snowline detect (Canny + Hough + segments + Gabor): {ours_ms:.3} ms median \
+         ({:.3} before, {:.3} after OpenCV), {} edge px\n  \
+         OpenCV GaussianBlur + Canny + HoughLinesP:          {cv_ms:.3} ms median, \
+         {cv_edges} edge px, {cv_segs} segments\n  \
+         ratio OpenCV / snowline = {:.2} (issue 3 bar: snowline ≤ 0.5 ms, about 1.5 ms / 0.5 ms = 3x)",
+        st.low,
+        st.high,
+        before / 1000.0,
+        after / 1000.0,
+        st.edge_pixels,
+        cv_ms / ours_ms
+    );
 }
