@@ -14,7 +14,9 @@ use snowline_core::geometry::{Affine, Line};
 use snowline_core::image::ImageView;
 use snowline_core::particle::{normal_pair, stream, uniform, Rng};
 use snowline_core::similarity::similarity;
-use snowline_core::tracks::{GaborScorer, TrackCounters, TrackParams, TrackPool, Tracks};
+use snowline_core::tracks::{
+    EdgeScorer, GaborScorer, TrackCounters, TrackParams, TrackPool, Tracks,
+};
 
 const W: usize = 340;
 const H: usize = 185;
@@ -464,4 +466,83 @@ fn same_seed_is_bit_identical_and_another_seed_differs_within_tolerance() {
     println!("fraction of the first 300 frames within 1.5 px: seed 7 {sa:.3}, seed 8 {sc:.3}");
     // stated tolerance: the two seeds' scores within 3 percentage points
     assert!((sa - sc).abs() <= 0.03, "seeds disagree: {sa} vs {sc}");
+}
+
+/// Counts the edge measurements a pool step makes.
+struct Counting<'a> {
+    inner: GaborScorer<'a>,
+    strength: std::cell::Cell<u64>,
+    support: std::cell::Cell<u64>,
+}
+
+impl EdgeScorer for Counting<'_> {
+    fn size(&self) -> (usize, usize) {
+        self.inner.size()
+    }
+    fn strength(&self, line: &Line) -> f32 {
+        self.strength.set(self.strength.get() + 1);
+        self.inner.strength(line)
+    }
+    fn support(&self, line: &Line) -> f32 {
+        self.support.set(self.support.get() + 1);
+        self.inner.support(line)
+    }
+}
+
+#[test]
+fn work_per_frame_is_linear_in_the_number_of_trackers() {
+    // n bright 50x10 bars far apart on a 4 x 8 grid; the detections are their top edges,
+    // so n trackers live and each is matched every frame. The scorer counts calls: the
+    // issue's "time linear in the number of trackers" as a count that cannot drift with
+    // the machine's load (timing lives in host/benches/track.rs).
+    let params = TrackParams::DEFAULT;
+    let n_particles = params.particles as u64;
+    let mut per_tracker = Vec::new();
+    for n in [1usize, 2, 4, 8, 16, 32] {
+        let mut px = vec![40u8; W * H];
+        let mut dets = Vec::new();
+        for b in 0..n {
+            let (x0, y0) = (10 + 82 * (b % 4), 4 + 22 * (b / 4));
+            for y in y0..y0 + 10 {
+                for x in x0..x0 + 50 {
+                    px[y * W + x] = 90;
+                }
+            }
+            let t = y0 as f32 - 0.5;
+            dets.push(Detection {
+                line: Line::new(x0 as f32 + 5.0, t, x0 as f32 + 45.0, t),
+                strength: 0.2,
+            });
+        }
+        let img = ImageView::new(&px, W, H).unwrap();
+        let scorer = Counting {
+            inner: GaborScorer {
+                img,
+                params: GaborParams::DEFAULT,
+            },
+            strength: 0.into(),
+            support: 0.into(),
+        };
+        let mut pool = Box::new(TrackPool::new());
+        let mut out = Tracks::new();
+        let still = known_motion(Affine::IDENTITY);
+        for _ in 0..6 {
+            pool.step(&scorer, &still, &dets, &params, 5, &mut out);
+        }
+        assert_eq!(pool.len(), n, "one tracker per bar");
+        let (s0, m0) = (scorer.strength.get(), scorer.support.get());
+        let c = pool.step(&scorer, &still, &dets, &params, 5, &mut out);
+        let (s, m) = (scorer.strength.get() - s0, scorer.support.get() - m0);
+        assert_eq!(c.matched as usize, n);
+        assert_eq!(out.len(), n);
+        // per tracker: every particle and the mean scored once, one modified strength
+        assert_eq!(
+            s,
+            n as u64 * (n_particles + 1),
+            "{n} trackers: {s} strengths"
+        );
+        assert_eq!(m, n as u64, "{n} trackers: {m} modified strengths");
+        per_tracker.push((s + m) as f64 / n as f64);
+    }
+    println!("edge measurements per tracker per frame: {per_tracker:?}");
 }
