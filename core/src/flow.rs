@@ -29,9 +29,11 @@
 //! failed most under fast camera motion. [`Flow::estimate`]:
 //!
 //! 1. builds a Gaussian pyramid of both frames (`levels`, level k at 1/2^k size; see
-//!    `pyramid`), two 16-bit pixels per scratch word;
+//!    `pyramid`), two 16-bit pixels per scratch word; level 1 and coarser come from
+//!    frames opened with a (2·`despeckle`+1)² square, which removes marine snow, and
+//!    full-resolution pixels far above that opening (`speck_level`) are left out;
 //! 2. from the coarsest level down to `finest_level`, up to `iterations` times per
-//!    level: resamples the previous frame through the current estimate W (current →
+//!    level (`final_iterations` on the finest), each step at most 2 level pixels long: resamples the previous frame through the current estimate W (current →
 //!    previous) with bilinear interpolation, solves the thesis's system between the
 //!    resampled previous frame and the current one for an increment B (same
 //!    derivatives, same six columns), and composes W ← W ∘ B. A level stops early once
@@ -84,10 +86,11 @@
 //! # Cost and memory
 //!
 //! Scratch: [`scratch_words`] = the pyramid planes (4/3·w·h words for five levels)
-//! plus six rows, 86 041 words at 340x185 (under the 3/2·w·h budget), and `2(w + h)`
-//! bytes. Work is bounded by `levels × iterations` passes whatever the pixels hold:
+//! plus six rows, 86 041 words at 340x185 (under the 3/2·w·h budget), and
+//! [`scratch_bytes`] = 30·w bytes (the opening's row rings). Work is bounded by
+//! `levels × max(iterations, final_iterations)` passes whatever the pixels hold:
 //! each pass is one resampling and one accumulation over a level (the accumulation is
-//! 15 multiply-adds per pixel in 8 SIMD lanes, see `lk`), plus a 6×6 solve and a fixed
+//! 15 multiply-adds per pixel in 4 SIMD lanes, see `lk`), plus a 6×6 solve and a fixed
 //! number of Jacobi sweeps. Measured figures and accuracy are in `docs/motion.md`.
 
 mod lk;
@@ -158,7 +161,7 @@ impl FlowParams {
         levels: 4,
         finest_level: 0,
         iterations: 4,
-        final_iterations: 2,
+        final_iterations: 1,
         sigma: 1.2,
         despeckle: 2,
         speck_level: 60,

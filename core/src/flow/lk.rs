@@ -16,7 +16,7 @@
 //! m = Gx·a + Gy·b, where a = [1, 0, x, −y, x, y] and b = [0, 1, y, x, −y, x] are linear in
 //! (x, y), every entry of N is a sum of Gx², GxGy, Gy² times {1, x, y, x², xy, y²}, and
 //! every entry of b of GxGt, GyGt times {1, x, y}. Along a row y is fixed, so the inner
-//! loop keeps 13 running sums (9 for N, 4 for b) plus 2 for diagnostics, in 8 lanes that
+//! loop keeps 13 running sums (9 for N, 4 for b) plus 2 for diagnostics, in 4 lanes that
 //! the compiler maps onto SIMD registers, and the row's sums are spread over the y
 //! monomials once per row. [`naive_pass`] is the deliberately direct reference.
 

@@ -642,13 +642,21 @@ fn mark_specks(
     tmp[..n].copy_from_slice(&m[..n]);
     hfilter::<true>(&tmp[..n], reach, &mut m[..n]);
     let bit = TAINT << (16 * k);
-    for yy in y.saturating_sub(reach)..=(y + reach).min(h - 1) {
-        let Some(row) = plane.get_mut(yy * w..(yy + 1) * w) else {
-            return;
-        };
-        // branch-free: the flag (0/1) becomes an all-zeros or all-ones mask
-        for (p, &f) in row.iter_mut().zip(m.iter()) {
-            *p |= bit & 0u32.wrapping_sub(f as u32);
+    let (y0, y1) = (y.saturating_sub(reach), (y + reach).min(h - 1));
+    // snow is sparse: only 16-column spans holding a mark touch the plane's rows
+    for (c, span) in m[..n].chunks(CHUNK).enumerate() {
+        if span.iter().all(|&f| f == 0) {
+            continue;
+        }
+        let x0 = c * CHUNK;
+        for yy in y0..=y1 {
+            let Some(row) = plane.get_mut(yy * w + x0..yy * w + x0 + span.len()) else {
+                return;
+            };
+            // branch-free: the flag (0/1) becomes an all-zeros or all-ones mask
+            for (p, &f) in row.iter_mut().zip(span) {
+                *p |= bit & 0u32.wrapping_sub(f as u32);
+            }
         }
     }
 }
