@@ -361,3 +361,32 @@ fn y4m_with_garbage_between_frames_names_the_frame() {
     assert!(e.contains("FRAME") && e.contains("frame 1"), "{e}");
     assert_eq!(y4m_frames(b"YUV4MPEG2 W8 H8 Cmono\n"), Ok(0));
 }
+
+// ---------------------------------------------------------------------------------
+// Configuration files (`snowline run --config FILE`; the command-line message with the
+// file name is tested in host/tests/errors.rs)
+
+#[test]
+fn config_with_a_string_for_a_number_broken_toml_or_a_bad_seed_is_refused_by_name() {
+    use snowline::config::apply_toml;
+    use snowline_core::Params;
+    let refused = |text: &str| {
+        let mut p = Params::DEFAULT;
+        apply_toml(&mut p, text).unwrap_err()
+    };
+    let e = refused("[detect]\ngamma_detect = \"high\"\n");
+    assert!(e.contains("detect.gamma_detect") && e.contains("number"), "{e}");
+    let e = refused("[detect\ngamma_detect = 0.1\n");
+    assert!(e.contains("line 1"), "{e}");
+    let e = refused("seed = -1\n");
+    assert!(e.contains("seed") && e.contains("whole number"), "{e}");
+    let e = refused("gamma_detect = 0.1\n");
+    assert!(e.contains("[section]"), "{e}");
+    let e = refused("[detect]\ngamma_detect = nan\n");
+    assert!(e.contains("gamma_detect"), "{e}");
+    // the same text with a number is accepted and changes exactly that field
+    let mut p = Params::DEFAULT;
+    apply_toml(&mut p, "[detect]\ngamma_detect = 0.25\n").unwrap();
+    assert_eq!(p.detect.gamma_detect, 0.25);
+    assert_ne!(p, Params::DEFAULT);
+}
