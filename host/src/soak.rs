@@ -525,7 +525,7 @@ fn soak_on<const W: usize, const H: usize, const PIX: usize, const T: usize, con
             if k_total >= cfg.frames {
                 break;
             }
-            let seed = cfg.seed ^ (wi << 8 | e as u64).wrapping_mul(0xA24B_AED4_963E_E407);
+            let seed = episode_seed(cfg.seed, wi, e);
             scene.start(e, seed);
             // runtime tuning between episodes: the thesis's operator has live control
             let (gd, gt, t) = match e {
@@ -622,6 +622,31 @@ fn soak_on<const W: usize, const H: usize, const PIX: usize, const T: usize, con
     report.cpu_last_ms = median_f64(full.iter().rev().take(tenth).map(|s| s.cpu_ms).collect());
     report.windows = windows;
     report
+}
+
+/// The scene seed of episode `e` of window `wi` in a soak seeded with `seed`.
+fn episode_seed(seed: u64, wi: u64, e: usize) -> u64 {
+    seed ^ (wi << 8 | e as u64).wrapping_mul(0xA24B_AED4_963E_E407)
+}
+
+/// Renders frames `0..=k_last` of episode `e` of window `wi` of a soak seeded with `seed`
+/// at `w`x`h`, exactly as `snowline soak` streams them, calling `f(k, pixels)` for each:
+/// a frame the soak flagged can be replayed in a test.
+pub fn replay_episode(
+    (w, h): (usize, usize),
+    seed: u64,
+    wi: u64,
+    e: usize,
+    k_last: u64,
+    f: &mut dyn FnMut(u64, &[u8]),
+) {
+    let mut scene = Scene::new(w, h);
+    let mut buf = vec![0u8; w * h];
+    scene.start(e, episode_seed(seed, wi, e));
+    for k in 0..=k_last {
+        scene.render(k, &mut buf);
+        f(k, &buf);
+    }
 }
 
 /// Runs a soak, calling `progress` after each window.

@@ -375,7 +375,10 @@ fn config_with_a_string_for_a_number_broken_toml_or_a_bad_seed_is_refused_by_nam
         apply_toml(&mut p, text).unwrap_err()
     };
     let e = refused("[detect]\ngamma_detect = \"high\"\n");
-    assert!(e.contains("detect.gamma_detect") && e.contains("number"), "{e}");
+    assert!(
+        e.contains("detect.gamma_detect") && e.contains("number"),
+        "{e}"
+    );
     let e = refused("[detect\ngamma_detect = 0.1\n");
     assert!(e.contains("line 1"), "{e}");
     let e = refused("seed = -1\n");
@@ -389,4 +392,41 @@ fn config_with_a_string_for_a_number_broken_toml_or_a_bad_seed_is_refused_by_nam
     apply_toml(&mut p, "[detect]\ngamma_detect = 0.25\n").unwrap();
     assert_eq!(p.detect.gamma_detect, 0.25);
     assert_ne!(p, Params::DEFAULT);
+}
+
+// ---------------------------------------------------------------------------------
+// Regression tests of faults found by fuzzing and soaking (docs/reliability.md)
+
+/// The 1,000,000-frame soak at 64x48 (seed 1, on commit f550b9a, before the flow
+/// estimator's trust region and misfit checks landed) flagged frame 192,076: a motion
+/// estimate marked valid whose translation was more than `MAX_SHIFT_FRAMES` frame sizes.
+/// That frame is episode 1 (snowstorm) of window 19, frame 826 of the episode; the soak
+/// runs it with `t` = 1 and no background, so the flow sees only this episode's frames.
+/// Replayed here from the episode's start on a fresh pipeline: every output valid.
+#[test]
+fn soak_frame_192076_snowstorm_motion_estimate_stays_within_bounds() {
+    let mut p = tiny();
+    p.set_params(snowline_core::Params {
+        seed: 1,
+        ..snowline_core::Params::DEFAULT
+    })
+    .unwrap();
+    p.set("median", "t", 1.0).unwrap();
+    p.set("detect", "gamma_detect", 0.02).unwrap();
+    p.set("track", "gamma_track", 0.4).unwrap();
+    let bounds = Bounds::new(64, 48);
+    let mut bad = Vec::new();
+    let mut valid = 0;
+    snowline::soak::replay_episode((64, 48), 1, 19, 1, 826, &mut |k, px| {
+        let out = p.step(&Frame::gray(px, 64, 48)).expect("a 64x48 frame");
+        valid += out.motion.valid as usize;
+        if let Err(v) = invariants::check(out, &bounds) {
+            bad.push(format!("episode frame {k}: {v}: {:?}", out.motion));
+        }
+    });
+    assert!(bad.is_empty(), "{bad:#?}");
+    assert!(
+        valid > 400,
+        "the snowstorm still gives motion estimates ({valid} of 827)"
+    );
 }
