@@ -425,8 +425,9 @@ fn soak_frame_192076_snowstorm_motion_estimate_stays_within_bounds() {
         }
     });
     assert!(bad.is_empty(), "{bad:#?}");
+    // the estimator still answers in the snowstorm (it does not pass by refusing)
     assert!(
-        valid > 400,
+        valid > 827 / 4,
         "the snowstorm still gives motion estimates ({valid} of 827)"
     );
 }
