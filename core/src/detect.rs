@@ -15,7 +15,8 @@
 //! **Defaults for 340x185** (the thesis gives σ, the bins and γdetect; the rest are
 //! choices checked by the synthetic-bar and snow tests in `tests/tests/detector.rs` and
 //! explained in `docs/detector.md`): `min_votes` 20 and `min_length` 20 px (a line must
-//! span 6% of the width), `fill_gap` 5 px, at most 40 peaks, suppression ±1 bin (a
+//! span 6% of the width), `fill_gap` 15 px with runs at least 70% covered by edge
+//! pixels (`min_fill`, see [`crate::hough`]), at most 40 peaks, suppression ±1 bin (a
 //! bar 6 px wide still yields both edges), votes within ±10° of each pixel's gradient.
 //!
 //! **Cost.** One Canny run (a fixed number of passes over the frame), one accumulator
@@ -194,6 +195,13 @@ impl Tunable for DetectParams {
             false,
         ),
         field(
+            "min_fill",
+            "smallest fraction of a segment's extent holding edge pixels",
+            0.0,
+            1.0,
+            false,
+        ),
+        field(
             "gabor_width_per_length",
             "Gabor tap spacing across the edge per px of segment length",
             0.0,
@@ -259,6 +267,7 @@ impl Tunable for DetectParams {
             "min_length" => h.min_length as f64,
             "merge_distance" => h.merge_distance as f64,
             "merge_angle" => h.merge_angle as f64,
+            "min_fill" => h.min_fill as f64,
             n => match n.strip_prefix("gabor_") {
                 Some(g) => self.gabor.get(g)?,
                 None => return None,
@@ -289,6 +298,7 @@ impl Tunable for DetectParams {
             "min_length" => h.min_length = v,
             "merge_distance" => h.merge_distance = v,
             "merge_angle" => h.merge_angle = v,
+            "min_fill" => h.min_fill = v,
             n => {
                 if let Some(g) = n.strip_prefix("gabor_") {
                     self.gabor.set_unchecked(g, value);

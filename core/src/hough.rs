@@ -27,6 +27,19 @@
 //!    endpoints within `merge_distance` of the longer's line, overlapping or with a gap
 //!    below `fill_gap`) become one, along the longer's line over their union.
 //!
+//! **Gaps and snow.** Real edges break: a snow particle in front, a crossing member, a
+//! stretch where the contrast dips below Canny's low threshold. A short `fill_gap`
+//! leaves an edge in fragments (each a false positive under the one-to-one scoring of
+//! SPEC §5), a long one chains snow blobs into lines. Both are handled by bridging
+//! gaps up to `fill_gap` = 15 px and then refusing runs whose extent is less than
+//! `min_fill` = 70% covered by edge pixels (counted per major-axis step). Measured with
+//! `snowline run` + `snowline eval` on synthetic clips of seed 7 (not the report's
+//! seed), 200 frames, against the earlier `fill_gap` = 5 without `min_fill`:
+//! detector false positives fell from 30% to 8% of the truth on `inspection` (FN 42%
+//! both), from 25% to 6% on `fast_motion`, 29% to 15% on `heavy_snow`; on the real snow
+//! clip `mbari-midwater-snow` (60 frames, no background) 11 → 8 false detections,
+//! where `fill_gap` = 15 alone gave 148.
+//!
 //! **Cost.** Votes ≤ edge pixels × (2·window/step + 1); one pass over the accumulator;
 //! per peak a walk of at most the frame's diagonal × (band height ≤ ρ step·√2 + 1); the
 //! merge is ≤ [`S_MAX`]²/2 pair tests. All bounded by the frame size and the capacities.
@@ -76,6 +89,9 @@ pub struct HoughParams {
     pub merge_distance: f32,
     /// Largest angle (degrees, unsigned) between merged segments.
     pub merge_angle: f32,
+    /// Smallest fraction of a run's extent (along its major axis) that holds edge
+    /// pixels: a run bridged mostly across `fill_gap`s is a chain of snow blobs.
+    pub min_fill: f32,
 }
 
 impl HoughParams {
@@ -88,10 +104,11 @@ impl HoughParams {
         max_peaks: 40,
         suppress_theta: 1,
         suppress_rho: 1,
-        fill_gap: 5.0,
+        fill_gap: 15.0,
         min_length: 20.0,
         merge_distance: 2.0,
         merge_angle: 5.0,
+        min_fill: 0.7,
     };
 }
 
@@ -515,6 +532,8 @@ impl<'a> Band<'a> {
 #[derive(Default)]
 struct Run {
     n: u32,
+    /// distinct major-axis coordinates holding a member
+    steps: u32,
     /// first and last member pixel
     first: (f32, f32),
     last: (f32, f32),
@@ -534,6 +553,9 @@ impl Run {
         if self.n == 0 {
             self.first = (x, y);
             self.s0 = s;
+            self.steps = 1;
+        } else if s != self.s1 {
+            self.steps += 1;
         }
         self.last = (x, y);
         self.s1 = s;
@@ -644,6 +666,11 @@ impl Band<'_> {
     ) {
         let Some(l) = run.fit() else { return };
         if l.length().is_nan() || l.length() < p.min_length {
+            return;
+        }
+        // a run bridged mostly across gaps is a chain of blobs, not an edge
+        let span = (run.s1 - run.s0 + 1) as f32;
+        if (run.steps as f32) < p.min_fill * span {
             return;
         }
         if out.push(l).is_err() {
@@ -858,6 +885,54 @@ mod tests {
         assert!(horiz(&s_small) > 90.0, "{s_small:?}");
         let (s_big, _) = detect_lines(&mk(20), &p);
         assert!(horiz(&s_big) < 60.0, "{s_big:?}");
+    }
+
+    #[test]
+    fn a_row_of_blobs_is_not_a_line_but_a_dashed_edge_is() {
+        // blobs of 4x4 px every 11 px along y = 40: all gaps below fill_gap, the run's
+        // extent mostly empty
+        let mut blobs = [30u8; W * H];
+        for k in 0..10 {
+            for y in 38..42 {
+                for x in 8 + 11 * k..12 + 11 * k {
+                    blobs[y * W + x] = 200;
+                }
+            }
+        }
+        // (few votes per blob reach the row's bin: a low vote bar lets them peak)
+        let on = HoughParams {
+            min_votes: 6,
+            ..HoughParams::DEFAULT
+        };
+        let (s, _) = detect_lines(&blobs, &on);
+        assert!(
+            !s.iter().any(|l| l.length() >= 40.0),
+            "blobs chained into {s:?}"
+        );
+        // with min_fill off the same blobs chain into a line: the test can fail
+        let off = HoughParams {
+            min_fill: 0.0,
+            ..on
+        };
+        let (s_off, c_off) = detect_lines(&blobs, &off);
+        assert!(c_off.peaks > 0, "{c_off:?}");
+        assert!(s_off.iter().any(|l| l.length() >= 40.0), "{s_off:?}");
+        // a step edge with two 6 px holes stays one segment
+        let mut dashed = [30u8; W * H];
+        for y in 45..H {
+            for x in 10..110 {
+                if !(40..46).contains(&x) && !(75..81).contains(&x) {
+                    dashed[y * W + x] = 90;
+                }
+            }
+        }
+        let (s_d, _) = detect_lines(&dashed, &HoughParams::DEFAULT);
+        let longest = s_d
+            .iter()
+            .filter(|l| math::abs(l.y2 - l.y1) < 2.0)
+            .map(|l| math::abs(l.x2 - l.x1))
+            .fold(0.0f32, f32::max);
+        assert!(longest > 90.0, "{s_d:?}");
     }
 
     #[test]
