@@ -538,9 +538,31 @@ pub struct Score {
     pub lines: LinesKind,
     /// Track-level figures.
     pub track: TrackScore,
+    /// Truth lines and matched truth lines by truth length ([`LENGTH_BUCKETS`]): where
+    /// the misses are.
+    pub by_length: Vec<LengthBucket>,
     /// Per-frame counts (not in the JSON; see `--per-frame`).
     #[serde(skip)]
     pub per_frame: Vec<FrameScore>,
+}
+
+/// Lower bounds (px) of the truth-length classes of [`Score::by_length`].
+pub const LENGTH_BUCKETS: [f32; 4] = [0.0, 20.0, 40.0, 100.0];
+
+/// Truth lines of one length class and how many were matched.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LengthBucket {
+    /// Shortest truth length in the class (px); the class ends at the next bound.
+    pub from_px: f32,
+    /// Truth lines in the class.
+    pub truth: u64,
+    /// Of them, matched.
+    pub matched: u64,
+}
+
+fn length_class(l: &Line) -> usize {
+    let len = l.length();
+    LENGTH_BUCKETS.iter().rposition(|&b| len >= b).unwrap_or(0)
 }
 
 fn ratio(a: u64, b: u64) -> Option<f64> {
@@ -596,6 +618,14 @@ pub fn score_with(system: &SystemLines, truth: &Truth, tau: f32, assoc_tau: f32)
         switches: u64,
     }
     let mut edges: BTreeMap<u64, Edge> = BTreeMap::new();
+    let mut by_length: Vec<LengthBucket> = LENGTH_BUCKETS
+        .iter()
+        .map(|&from_px| LengthBucket {
+            from_px,
+            truth: 0,
+            matched: 0,
+        })
+        .collect();
     for ((&frame, tl), ids) in truth.frames.iter().zip(&identities) {
         let sl = system.frames.get(&frame).unwrap_or(&empty);
         let s: Vec<Line> = sl.iter().map(|x| x.line).collect();
@@ -613,6 +643,11 @@ pub fn score_with(system: &SystemLines, truth: &Truth, tau: f32, assoc_tau: f32)
         let mut match_of = vec![None; t.len()];
         for &(i, j) in &pairs {
             match_of[j] = Some(i);
+        }
+        for (l, m) in t.iter().zip(&match_of) {
+            let b = &mut by_length[length_class(l)];
+            b.truth += 1;
+            b.matched += u64::from(m.is_some());
         }
         // one status per identity and frame (a truth edge may be split into pieces
         // that share its id): matched if any piece is, to its first matched track
@@ -697,6 +732,7 @@ pub fn score_with(system: &SystemLines, truth: &Truth, tau: f32, assoc_tau: f32)
         tau,
         lines: system.kind,
         track,
+        by_length,
         per_frame,
     }
 }
@@ -826,6 +862,37 @@ mod tests {
             }
         }
         t
+    }
+
+    #[test]
+    fn misses_are_counted_by_truth_length() {
+        // truth of 15, 30, 60 and 150 px on one frame; the system finds the 150 px one
+        // and a 30 px line far from everything
+        let t = truth(&[
+            (0, Some(h(10.0, 0.0, 15.0)), None),
+            (0, Some(h(30.0, 0.0, 30.0)), None),
+            (0, Some(h(50.0, 0.0, 60.0)), None),
+            (0, Some(h(70.0, 0.0, 150.0)), None),
+        ]);
+        let s = sys(
+            LinesKind::Detections,
+            &[
+                (0, None, h(70.5, 2.0, 149.0)),
+                (0, None, h(120.0, 0.0, 30.0)),
+            ],
+        );
+        let sc = score(&s, &t, 3.0);
+        let got: Vec<(f32, u64, u64)> = sc
+            .by_length
+            .iter()
+            .map(|b| (b.from_px, b.truth, b.matched))
+            .collect();
+        assert_eq!(
+            got,
+            vec![(0.0, 1, 0), (20.0, 1, 0), (40.0, 1, 0), (100.0, 1, 1)]
+        );
+        assert_eq!(sc.by_length.iter().map(|b| b.truth).sum::<u64>(), sc.truth);
+        assert_eq!(sc.by_length.iter().map(|b| b.matched).sum::<u64>(), sc.tp);
     }
 
     #[test]

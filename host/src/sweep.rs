@@ -921,6 +921,9 @@ pub fn report_main(args: ReportArgs) -> CliResult {
         ));
     }
     md.push('\n');
+    if let Some(r) = &inspection_default {
+        md.push_str(&misses_by_length(r));
+    }
     // 2. the sweeps of Table 4.1 on inspection
     let s = synthesise(
         crate::synth::ScenarioName::Inspection,
@@ -1024,6 +1027,47 @@ pub fn report_main(args: ReportArgs) -> CliResult {
         .map_err(|e| CliError(format!("writing {}: {e}", args.out.display())))?;
     eprintln!("report: wrote {} and {}", args.out.display(), dir.display());
     Ok(0)
+}
+
+/// The "where the misses are" table: recall of the detector and of the tracker (mean
+/// over the seeds) by truth-line length, from the jobs of one setting.
+fn misses_by_length(r: &SweepResult) -> String {
+    let Some(first) = r.jobs.first() else {
+        return String::new();
+    };
+    let mut md = String::from(
+        "### Where the misses are (`inspection`, defaults)\n\n\
+         Recall by length of the truth line: short pieces (an edge leaving the frame, \
+         the stub of a member between two crossings) and the faint cable on the seabed \
+         are most of the false negatives.\n\n\
+         | truth length | truth lines | detector recall | tracker recall |\n|---|---|---|---|\n",
+    );
+    let bounds = eval::LENGTH_BUCKETS;
+    for (k, b) in first.detector.by_length.iter().enumerate() {
+        let label = match bounds.get(k + 1) {
+            Some(hi) => format!("{:.0}–{:.0} px", b.from_px, hi),
+            None => format!("≥ {:.0} px", b.from_px),
+        };
+        let rec = |s: &Score| {
+            s.by_length
+                .get(k)
+                .filter(|x| x.truth > 0)
+                .map(|x| x.matched as f64 / x.truth as f64)
+        };
+        let trk: Vec<f64> = r.jobs.iter().filter_map(|j| rec(&j.tracker)).collect();
+        md.push_str(&format!(
+            "| {label} | {} | {} | {} |\n",
+            b.truth,
+            pct(rec(&first.detector).unwrap_or(f64::NAN)),
+            if trk.is_empty() {
+                "–".to_string()
+            } else {
+                pct(mean_ci(&trk).0)
+            }
+        ));
+    }
+    md.push('\n');
+    md
 }
 
 #[cfg(test)]
