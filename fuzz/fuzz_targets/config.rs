@@ -2,7 +2,7 @@
 //! `apply_set` on each of its lines (`--set key=value`), as `snowline run --config
 //! FILE --set ...` reads them.
 //!
-//! Fails on a panic; on accepted parameters that do not survive the round trips
+//! Fails on a panic; on accepted parameters that validate but do not survive the round trips
 //! `to_toml` → `apply_toml` and `to_json` → `from_json` unchanged; or on a refused
 //! `--set` that still changed them.
 #![no_main]
@@ -26,9 +26,11 @@ fn round_trips(p: &Params) {
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data);
     let mut p = Params::DEFAULT;
-    if apply_toml(&mut p, &text).is_ok() {
+    // A file or a series of --set may leave a cross-field rule broken (crop_w without
+    // crop_h): `snowline run` refuses that with `validate` after reading everything, and
+    // `from_json` refuses it too, so only parameters that validate must round-trip.
+    if apply_toml(&mut p, &text).is_ok() && validate(&p).is_ok() {
         round_trips(&p);
-        let _ = validate(&p);
     }
     let mut p = Params::DEFAULT;
     for line in text.lines().take(32) {
@@ -37,5 +39,7 @@ fuzz_target!(|data: &[u8]| {
             assert_eq!(p, before, "a refused --set {line:?} changed the parameters");
         }
     }
-    round_trips(&p);
+    if validate(&p).is_ok() {
+        round_trips(&p);
+    }
 });
