@@ -1114,10 +1114,8 @@ fn estimate_with(
 
 #[cfg(test)]
 mod tests {
-    extern crate std;
     use super::*;
-    use std::vec;
-    use std::vec::Vec;
+    use crate::test_buf::TestBuf;
 
     const W: usize = 96;
     const H: usize = 72;
@@ -1138,10 +1136,10 @@ mod tests {
 
     /// Renders `scene` in the previous frame and through `m` (previous → current) in
     /// the current one.
-    fn pair(scene: impl Fn(f32, f32) -> f32, m: &Affine) -> (Vec<u8>, Vec<u8>) {
+    fn pair(scene: impl Fn(f32, f32) -> f32, m: &Affine) -> (TestBuf<u8>, TestBuf<u8>) {
         let inv = m.inverse().unwrap();
-        let mut a = vec![0u8; W * H];
-        let mut b = vec![0u8; W * H];
+        let mut a = TestBuf::new(0u8, W * H);
+        let mut b = TestBuf::new(0u8, W * H);
         for y in 0..H {
             for x in 0..W {
                 let (xf, yf) = (x as f32, y as f32);
@@ -1157,8 +1155,8 @@ mod tests {
         ImageView::new(p, W, H).unwrap()
     }
 
-    fn scratch() -> (Vec<u32>, Vec<u8>) {
-        (vec![0; scratch_words(W, H)], vec![0; W * H])
+    fn scratch() -> (TestBuf<u32>, TestBuf<u8>) {
+        (TestBuf::new(0, scratch_words(W, H)), TestBuf::new(0, W * H))
     }
 
     fn estimate(a: &[u8], b: &[u8], p: &FlowParams) -> (Motion, FlowReport) {
@@ -1286,7 +1284,7 @@ mod tests {
     #[test]
     fn blank_and_constant_frames_give_no_estimate() {
         for v in [0u8, 117, 255] {
-            let a = vec![v; W * H];
+            let a = TestBuf::new(v, W * H);
             for p in [FlowParams::DEFAULT, FlowParams::THESIS] {
                 let (m, _) = estimate(&a, &a, &p);
                 assert!(!m.valid);
@@ -1339,8 +1337,8 @@ mod tests {
             "{r:?}"
         );
         // independent noise in two otherwise flat frames
-        let mut a = vec![0u8; W * H];
-        let mut b = vec![0u8; W * H];
+        let mut a = TestBuf::new(0u8, W * H);
+        let mut b = TestBuf::new(0u8, W * H);
         for v in a.iter_mut().chain(b.iter_mut()) {
             *v = (100.0 + noise()) as u8;
         }
@@ -1374,7 +1372,7 @@ mod tests {
     fn invalid_frame_carries_last_motion_then_identity() {
         let truth = Affine::translation(1.2, -0.7);
         let (a, b) = pair(texture, &truth);
-        let blank = vec![90u8; W * H];
+        let blank = TestBuf::new(90u8, W * H);
         let (mut words, mut bytes) = scratch();
         let p = FlowParams {
             hold_frames: 2,
@@ -1412,9 +1410,9 @@ mod tests {
 
     #[test]
     fn mismatched_sizes_and_short_scratch_are_bad_input() {
-        let a = vec![0u8; W * H];
-        let mut words = vec![0u32; 10];
-        let mut bytes = vec![0u8; W * H];
+        let a = TestBuf::new(0u8, W * H);
+        let mut words = TestBuf::new(0u32, 10);
+        let mut bytes = TestBuf::new(0u8, W * H);
         let mut f = Flow::new();
         let m = f.estimate(
             ImageView::new(&a, W, H).unwrap(),
@@ -1424,7 +1422,7 @@ mod tests {
             &mut bytes,
         );
         assert_eq!(m.reason, NoMotion::BadInput);
-        let mut words = vec![0u32; scratch_words(W, H)];
+        let mut words = TestBuf::new(0u32, scratch_words(W, H));
         let m = f.estimate(
             ImageView::new(&a, W, H).unwrap(),
             ImageView::new(&a[..W * (H - 1)], W, H - 1).unwrap(),

@@ -36,10 +36,7 @@ fn core_declares_no_std_and_never_names_alloc_or_std() {
     for (path, text) in core_sources() {
         for (i, line) in text.lines().enumerate() {
             let l = line.trim_start();
-            // Unit tests sit at the end of each file (house style) and may link std.
-            if l.starts_with("#[cfg(test)]") {
-                break;
-            }
+            // the unit tests too: they use `crate::test_buf`, not std's Vec
             if l.starts_with("//") {
                 continue;
             }

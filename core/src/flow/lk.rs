@@ -576,25 +576,24 @@ pub fn naive_pass(
     f: &Frame,
     inv_c2: f32,
 ) -> ([[f64; 6]; 6], [f64; 6]) {
-    extern crate std;
-    use std::vec;
-    let mut s = vec![vec![0f32; w]; h];
-    let mut d = vec![vec![0f32; w]; h];
-    let (mut sb, mut db) = (vec![0u32; w], vec![0u32; w]);
+    use crate::test_buf::TestBuf;
+    let mut s = TestBuf::new(0f32, w * h);
+    let mut d = TestBuf::new(0f32, w * h);
+    let (mut sb, mut db) = (TestBuf::new(0u32, w), TestBuf::new(0u32, w));
     for y in 0..h {
         fill_row(plane, w, h, y, warp, &mut sb, &mut db);
         for x in 0..w {
-            s[y][x] = f32::from_bits(sb[x]);
-            d[y][x] = f32::from_bits(db[x]);
+            s[y * w + x] = f32::from_bits(sb[x]);
+            d[y * w + x] = f32::from_bits(db[x]);
         }
     }
     let mut n = [[0f64; 6]; 6];
     let mut b = [0f64; 6];
     for y in 1..h - 1 {
         for x in 1..w - 1 {
-            let gx = 0.25 * (s[y][x + 1] - s[y][x - 1]);
-            let gy = 0.25 * (s[y + 1][x] - s[y - 1][x]);
-            let gt = d[y][x];
+            let gx = 0.25 * (s[y * w + x + 1] - s[y * w + x - 1]);
+            let gy = 0.25 * (s[(y + 1) * w + x] - s[(y - 1) * w + x]);
+            let gt = d[y * w + x];
             if gx.is_nan() || gy.is_nan() || gt.is_nan() {
                 continue;
             }
@@ -623,10 +622,9 @@ pub fn naive_pass(
 
 #[cfg(test)]
 mod tests {
-    extern crate std;
     use super::*;
+    use crate::test_buf::TestBuf;
     use core::sync::atomic::{AtomicUsize, Ordering};
-    use std::vec;
 
     /// Eight-pixel steps resampled on the vector path (counted in tests only).
     pub static VECTOR_STEPS: AtomicUsize = AtomicUsize::new(0);
@@ -635,7 +633,7 @@ mod tests {
     fn vector_resampling_equals_per_pixel_resampling() {
         let (w, h) = (97, 41);
         // a smooth plane with a few tainted words in both halves
-        let mut plane = vec![0u32; w * h];
+        let mut plane = TestBuf::new(0u32, w * h);
         for (i, p) in plane.iter_mut().enumerate() {
             let (x, y) = ((i % w) as f32, (i / w) as f32);
             let a = (16000.0 + 9000.0 * crate::math::sin(0.3 * x + 0.2 * y)) as u32;
@@ -676,7 +674,7 @@ mod tests {
                 ty: 0.5,
             },
         ];
-        let (mut s, mut d) = (vec![0u32; w], vec![0u32; w]);
+        let (mut s, mut d) = (TestBuf::new(0u32, w), TestBuf::new(0u32, w));
         for m in &maps {
             let before = VECTOR_STEPS.load(Ordering::Relaxed);
             for y in 0..h {

@@ -694,16 +694,15 @@ fn hfilter<const MAX: bool>(src: &[u8], r: usize, dst: &mut [u8]) {
 
 #[cfg(test)]
 mod tests {
-    extern crate std;
     use super::*;
-    use std::vec;
+    use crate::test_buf::TestBuf;
 
     /// The reference for [`smooth_level0`]'s values: the same integer taps in f64, borders
     /// replicated, in gray levels.
-    fn naive_smooth(img: &[u8], w: usize, h: usize, kernel: &Kernel) -> std::vec::Vec<f64> {
+    fn naive_smooth(img: &[u8], w: usize, h: usize, kernel: &Kernel) -> TestBuf<f64> {
         let r = kernel.radius as isize;
-        let mut t = std::vec![0f64; w * h];
-        let mut o = std::vec![0f64; w * h];
+        let mut t = TestBuf::new(0f64, w * h);
+        let mut o = TestBuf::new(0f64, w * h);
         for y in 0..h {
             for x in 0..w {
                 let mut s = 0.0;
@@ -728,16 +727,16 @@ mod tests {
     }
 
     /// Deterministic pseudo-random bytes.
-    fn noise(n: usize, seed: u32) -> std::vec::Vec<u8> {
+    fn noise(n: usize, seed: u32) -> TestBuf<u8> {
         let mut s = seed.wrapping_mul(2_654_435_761) | 1;
-        (0..n)
-            .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 17;
-                s ^= s << 5;
-                (s >> 24) as u8
-            })
-            .collect()
+        let mut out = TestBuf::new(0u8, n);
+        for v in out.iter_mut() {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            *v = (s >> 24) as u8;
+        }
+        out
     }
 
     #[test]
@@ -747,9 +746,9 @@ mod tests {
             let a = noise(w * h, 1);
             let b = noise(w * h, 2);
             let k = Kernel::gaussian(sigma);
-            let mut plane = vec![0u32; w * h];
-            let mut tmp = vec![0u32; 2 * w];
-            let mut flags = vec![0u8; 4 * w + 2 * h];
+            let mut plane = TestBuf::new(0u32, w * h);
+            let mut tmp = TestBuf::new(0u32, 2 * w);
+            let mut flags = TestBuf::new(0u8, 4 * w + 2 * h);
             smooth_level0(&a, &b, w, h, &k, None, &mut plane, &mut tmp, &mut flags);
             let (ra, rb) = (naive_smooth(&a, w, h, &k), naive_smooth(&b, w, h, &k));
             for i in 0..w * h {
@@ -786,14 +785,14 @@ mod tests {
     #[test]
     fn saturated_pixel_taints_its_reach_in_its_own_frame_only() {
         let (w, h) = (40, 30);
-        let mut a = vec![100u8; w * h];
-        let b = vec![100u8; w * h];
+        let mut a = TestBuf::new(100u8, w * h);
+        let b = TestBuf::new(100u8, w * h);
         a[15 * w + 20] = 255;
         let k = Kernel::gaussian(1.0);
         let reach = k.radius + 1;
-        let mut plane = vec![0u32; w * h];
-        let mut tmp = vec![0u32; 2 * w];
-        let mut flags = vec![0u8; 4 * w + 2 * h];
+        let mut plane = TestBuf::new(0u32, w * h);
+        let mut tmp = TestBuf::new(0u32, 2 * w);
+        let mut flags = TestBuf::new(0u8, 4 * w + 2 * h);
         smooth_level0(
             &a,
             &b,
@@ -818,11 +817,11 @@ mod tests {
     #[test]
     fn reduce_keeps_constant_and_propagates_taint() {
         let (w, h) = (21, 17);
-        let mut src = vec![(77 * 128) | ((33 * 128) << 16); w * h];
+        let mut src = TestBuf::new((77 * 128) | ((33 * 128) << 16), w * h);
         src[8 * w + 10] |= TAINT << 16;
         let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
-        let mut dst = vec![0u32; dw * dh];
-        let mut tmp = vec![0u32; 2 * (w + 4)];
+        let mut dst = TestBuf::new(0u32, dw * dh);
+        let mut tmp = TestBuf::new(0u32, 2 * (w + 4));
         reduce(&src, w, h, &mut dst, &mut tmp);
         for j in 0..dh {
             for i in 0..dw {
@@ -839,18 +838,18 @@ mod tests {
     #[test]
     fn despeckle_removes_a_flake_and_marks_it_at_full_resolution() {
         let (w, h) = (48, 40);
-        let mut a = vec![40u8; w * h];
-        let b = vec![40u8; w * h];
+        let mut a = TestBuf::new(40u8, w * h);
+        let b = TestBuf::new(40u8, w * h);
         // a 3x3 flake in the previous frame, and a 12x12 bright block in both
         for y in 18..21 {
             for x in 10..13 {
                 a[y * w + x] = 200;
             }
         }
-        let mut plane0 = vec![0u32; w * h];
+        let mut plane0 = TestBuf::new(0u32, w * h);
         let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
-        let mut l1 = vec![0u32; dw * dh];
-        let mut bytes = vec![0u8; open_bytes(w, 2)];
+        let mut l1 = TestBuf::new(0u32, dw * dh);
+        let mut bytes = TestBuf::new(0u8, open_bytes(w, 2));
         assert!(opened_level1(
             &a,
             &b,
