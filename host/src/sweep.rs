@@ -771,6 +771,19 @@ struct Synthesised {
     truth: Truth,
 }
 
+impl Synthesised {
+    /// The clip with its background and truth at the default parameters.
+    fn input(&self) -> SweepInput<'_> {
+        SweepInput {
+            clip: &self.clip,
+            background: Some(&self.background),
+            truth: &self.truth,
+            base: Params::DEFAULT,
+            tau: eval::tau_for_width(self.clip.width as u32),
+        }
+    }
+}
+
 fn synthesise(
     name: crate::synth::ScenarioName,
     frames: usize,
@@ -849,15 +862,10 @@ pub fn report_main(args: ReportArgs) -> CliResult {
     md.push_str("## Every scenario at default settings\n\n");
     md.push_str("| scenario | truth edges | detector FN | detector FP | tracker FN | tracker FP | detector FP/frame | tracker FP/frame | tracker F1 | tracker MOTA-like | tracker id switches |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     let mut inspection_default: Option<SweepResult> = None;
+    let mut inspection_clip: Option<Synthesised> = None;
     for name in crate::synth::ScenarioName::ALL {
         let s = synthesise(name, args.frames, args.clip_seed).map_err(CliError)?;
-        let input = SweepInput {
-            clip: &s.clip,
-            background: Some(&s.background),
-            truth: &s.truth,
-            base: Params::DEFAULT,
-            tau: eval::tau_for_width(s.clip.width as u32),
-        };
+        let input = s.input();
         let r = sweep(
             &input,
             "track.gamma_track",
@@ -910,6 +918,7 @@ pub fn report_main(args: ReportArgs) -> CliResult {
         );
         if name == crate::synth::ScenarioName::Inspection {
             inspection_default = Some(r);
+            inspection_clip = Some(s);
         }
     }
     md.push_str("\n`empty` has no truth edges: every line there is a false positive, the rates are undefined (–) and the false positives per annotated frame are what counts. The MOTA-like score is 1 − (FN + FP + identity switches) / truth edges; identity switches are summed over the clip.\n\n");
@@ -924,20 +933,17 @@ pub fn report_main(args: ReportArgs) -> CliResult {
     if let Some(r) = &inspection_default {
         md.push_str(&misses_by_length(r));
     }
-    // 2. the sweeps of Table 4.1 on inspection
-    let s = synthesise(
-        crate::synth::ScenarioName::Inspection,
-        args.frames,
-        args.clip_seed,
-    )
-    .map_err(CliError)?;
-    let input = SweepInput {
-        clip: &s.clip,
-        background: Some(&s.background),
-        truth: &s.truth,
-        base: Params::DEFAULT,
-        tau: eval::tau_for_width(s.clip.width as u32),
+    // 2. the sweeps of Table 4.1 on inspection (the clip of step 1, not made again)
+    let s = match inspection_clip {
+        Some(s) => s,
+        None => synthesise(
+            crate::synth::ScenarioName::Inspection,
+            args.frames,
+            args.clip_seed,
+        )
+        .map_err(CliError)?,
     };
+    let input = s.input();
     md.push_str("## The sweeps of thesis Table 4.1 on `inspection`\n\n");
     md.push_str(&format!(
         "{} seeds per value; other parameters at their defaults.\n\n",
