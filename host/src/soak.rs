@@ -176,6 +176,60 @@ pub struct SoakReport {
     pub fill_empty_cycles: u64,
     /// Whole run wall time (s).
     pub seconds: f64,
+    /// The detector's scale-dependent settings the soak ran with (see [`soak_params`]).
+    pub floors: Floors,
+}
+
+/// The detector's scale-dependent settings of a soak.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Floors {
+    /// Canny σ (px).
+    pub sigma: f32,
+    /// Fewest votes of a Hough peak.
+    pub min_votes: u32,
+    /// Shortest segment kept (px).
+    pub min_length: f32,
+    /// Largest gap bridged inside a segment (px).
+    pub fill_gap: f32,
+}
+
+/// The pipeline's parameters for a soak at `w`x`h` seeded with `seed`: the defaults,
+/// with the detector's lengths scaled with the frame when it is smaller than the
+/// thesis's 340x185.
+///
+/// The defaults' floors (σ = 3, 20 votes, 20 px segments) are chosen for 340x185; in a
+/// 64x48 frame they are a third of the frame, and the lattice episode's bars (8–14% of
+/// the diagonal, as at 340x185) are never detected, so the tracker pool would never
+/// fill. A smaller frame is treated as the same optics downscaled, as one would
+/// configure it for a `--downscale`d video: σ, the vote and length floors and the gap
+/// scale with the diagonal, down to σ = 1.5 px, 6 votes, 6 px and 4 px. Every frame size
+/// runs the same code; only these four values change.
+pub fn soak_params(w: usize, h: usize, seed: u64) -> snowline_core::Params {
+    let mut p = snowline_core::Params {
+        seed,
+        ..snowline_core::Params::DEFAULT
+    };
+    let diag = ((w * w + h * h) as f32).sqrt();
+    let s = (diag / (340.0f32 * 340.0 + 185.0 * 185.0).sqrt()).min(1.0);
+    if s < 1.0 {
+        let d = snowline_core::Params::DEFAULT.detect;
+        p.detect.canny.sigma = (d.canny.sigma * s).max(1.5);
+        p.detect.hough.min_votes = ((d.hough.min_votes as f32 * s).round() as u32).max(6);
+        p.detect.hough.min_length = (d.hough.min_length * s).max(6.0);
+        p.detect.hough.fill_gap = (d.hough.fill_gap * s).max(4.0);
+    }
+    p
+}
+
+impl Floors {
+    fn of(p: &snowline_core::Params) -> Self {
+        Floors {
+            sigma: p.detect.canny.sigma,
+            min_votes: p.detect.hough.min_votes,
+            min_length: p.detect.hough.min_length,
+            fill_gap: p.detect.hough.fill_gap,
+        }
+    }
 }
 
 impl SoakReport {
@@ -488,6 +542,7 @@ fn soak_on<const W: usize, const H: usize, const PIX: usize, const T: usize, con
     let mut buf = vec![0u8; w * h];
     let mut times: Vec<f32> = Vec::with_capacity(window as usize);
     let mut windows: Vec<WindowStats> = Vec::with_capacity(n_windows as usize);
+    let params = soak_params(w, h, cfg.seed);
     let mut report = SoakReport {
         frames: 0,
         width: w,
@@ -504,11 +559,11 @@ fn soak_on<const W: usize, const H: usize, const PIX: usize, const T: usize, con
         errors: 0,
         fill_empty_cycles: 0,
         seconds: 0.0,
+        floors: Floors::of(&params),
     };
-    let _ = p.set_params(snowline_core::Params {
-        seed: cfg.seed,
-        ..snowline_core::Params::DEFAULT
-    });
+    if p.set_params(params).is_err() {
+        report.errors += 1;
+    }
     let t_max = T.min(5);
     let start = Instant::now();
     let mut seen_full = false;
@@ -732,6 +787,11 @@ pub fn main(args: SoakArgs) -> CliResult {
     );
     let _ = writeln!(
         out,
+        "  detector: sigma {} px, min_votes {}, min_length {} px, fill_gap {} px",
+        r.floors.sigma, r.floors.min_votes, r.floors.min_length, r.floors.fill_gap
+    );
+    let _ = writeln!(
+        out,
         "  invariant violations {}, step errors {}, pool full→empty cycles {}",
         r.violations, r.errors, r.fill_empty_cycles
     );
@@ -754,6 +814,32 @@ pub fn main(args: SoakArgs) -> CliResult {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn small_frames_scale_the_detector_floors_and_the_thesis_size_keeps_the_defaults() {
+        let d = snowline_core::Params::DEFAULT;
+        let full = soak_params(340, 185, 3);
+        assert_eq!(full.seed, 3);
+        assert_eq!(Floors::of(&full), Floors::of(&d));
+        assert_eq!(Floors::of(&soak_params(384, 288, 3)), Floors::of(&d));
+        let tiny = Floors::of(&soak_params(64, 48, 3));
+        // 64x48 has a diagonal of 80 px, 0.21 of 340x185's: every floor hits its minimum
+        assert_eq!(
+            tiny,
+            Floors {
+                sigma: 1.5,
+                min_votes: 6,
+                min_length: 6.0,
+                fill_gap: 4.0
+            }
+        );
+        // in between, the values scale with the diagonal
+        let mid = Floors::of(&soak_params(170, 92, 3));
+        assert!((mid.min_length - 10.0).abs() < 0.1, "{mid:?}");
+        assert_eq!(mid.min_votes, 10);
+        assert!(snowline_core::Params::DEFAULT.validate(3).is_ok());
+        assert!(soak_params(64, 48, 3).validate(3).is_ok());
+    }
 
     #[test]
     fn size_parses_and_bad_sizes_say_why() {
