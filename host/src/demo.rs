@@ -102,6 +102,7 @@ pub fn main(args: DemoArgs) -> CliResult {
         out: args.out.clone(),
         params: snowline_core::Params::DEFAULT,
         overlay: Some(overlay.clone()),
+        overlay_levels: crate::overlay::Levels::AsIs,
         frame_limit: None,
         stream_timeout: None,
         progress: Progress::auto(args.quiet),

@@ -118,14 +118,73 @@ pub fn draw_number(img: &mut RgbImage, n: u32, x: i64, y: i64, c: [u8; 3]) {
     }
 }
 
-/// The frame as an RGB image with `marks` drawn on it.
-pub fn render(frame: &DecodedFrame, marks: &Marks) -> RgbImage {
-    let (w, h) = (frame.width as u32, frame.height as u32);
-    let mut img = match frame.pixels {
-        Pixels::Rgb => RgbImage::from_raw(w, h, frame.data.clone()),
-        Pixels::Gray => {
-            RgbImage::from_raw(w, h, frame.data.iter().flat_map(|&g| [g, g, g]).collect())
+/// How the input's gray levels are shown under the marks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Levels {
+    /// The input's values unchanged.
+    #[default]
+    AsIs,
+    /// Each frame stretched linearly so that its 1st percentile becomes black and its
+    /// 99.5th white (`--overlay-stretch`): dark dives, where the whole picture sits in
+    /// the lowest tenth of the range, become visible. Display only; the pipeline sees
+    /// the input unchanged.
+    Stretch,
+}
+
+/// The look-up table of [`Levels::Stretch`] for these samples: the identity when they
+/// span less than two levels.
+pub fn stretch_table(samples: &[u8]) -> [u8; 256] {
+    let mut hist = [0u64; 256];
+    for &v in samples {
+        hist[v as usize] += 1;
+    }
+    let n = samples.len() as u64;
+    let level_at = |q_num: u64, q_den: u64| {
+        let want = n * q_num / q_den;
+        let mut seen = 0;
+        for (v, &c) in hist.iter().enumerate() {
+            seen += c;
+            if seen > want {
+                return v;
+            }
         }
+        255
+    };
+    let (lo, hi) = (level_at(1, 100), level_at(995, 1000));
+    let mut lut = [0u8; 256];
+    for (v, o) in lut.iter_mut().enumerate() {
+        *o = if hi <= lo + 1 {
+            v as u8
+        } else {
+            (((v as f64 - lo as f64) * 255.0 / (hi - lo) as f64).round()).clamp(0.0, 255.0) as u8
+        };
+    }
+    lut
+}
+
+/// The frame as an RGB image with `marks` drawn on it.
+pub fn render(frame: &DecodedFrame, marks: &Marks, levels: Levels) -> RgbImage {
+    let (w, h) = (frame.width as u32, frame.height as u32);
+    let lut = match levels {
+        Levels::AsIs => core::array::from_fn(|v| v as u8),
+        Levels::Stretch => stretch_table(&frame.data),
+    };
+    let mut img = match frame.pixels {
+        Pixels::Rgb => {
+            RgbImage::from_raw(w, h, frame.data.iter().map(|&v| lut[v as usize]).collect())
+        }
+        Pixels::Gray => RgbImage::from_raw(
+            w,
+            h,
+            frame
+                .data
+                .iter()
+                .flat_map(|&g| {
+                    let v = lut[g as usize];
+                    [v, v, v]
+                })
+                .collect(),
+        ),
     }
     .unwrap_or_else(|| RgbImage::new(w, h));
     for d in &marks.detections {
@@ -251,7 +310,7 @@ pub struct Overlay {
 
 impl Overlay {
     /// Starts an overlay writer for `path` (a directory is created if needed).
-    pub fn start(path: &Path, fps: u32) -> Result<Overlay, String> {
+    pub fn start(path: &Path, fps: u32, levels: Levels) -> Result<Overlay, String> {
         let sink = if is_video_path(path) {
             if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
                 std::fs::create_dir_all(parent)
@@ -273,7 +332,7 @@ impl Overlay {
             .spawn(move || {
                 let mut sink = sink;
                 for (i, f, m) in rx {
-                    sink.write(i, &render(&f, &m))?;
+                    sink.write(i, &render(&f, &m, levels))?;
                 }
                 sink.finish()
             })
@@ -319,7 +378,7 @@ mod tests {
             tracks: vec![(3, Line::new(5.0, 10.0, 50.0, 10.0))],
             detections: vec![Line::new(5.0, 40.0, 50.0, 40.0)],
         };
-        let img = render(&f, &marks);
+        let img = render(&f, &marks, Levels::AsIs);
         assert_eq!(img.get_pixel(20, 10).0, TRACK_COLOURS[3]);
         assert_eq!(img.get_pixel(20, 40).0, DETECTION_COLOUR);
         assert_eq!(img.get_pixel(2, 2).0, [40, 40, 40]);
@@ -328,6 +387,40 @@ mod tests {
             .filter(|dx| img.get_pixel(31 + dx, 13).0 == TRACK_COLOURS[3])
             .count();
         assert!(lit >= 4, "label drawn ({lit} pixels)");
+    }
+
+    #[test]
+    fn stretch_maps_the_percentiles_to_black_and_white_and_leaves_flat_frames_alone() {
+        // a dark frame: 1% at 0, most pixels at 10..30, 0.4% at 200 (snow)
+        let mut px = vec![0u8; 10];
+        px.extend((0..986).map(|i| 10 + (i % 21) as u8));
+        px.extend([200u8; 4]);
+        let lut = stretch_table(&px);
+        // sorted, sample 10 of 1000 (the 1st percentile) is 10 and sample 995 is 30
+        assert_eq!(lut[10], 0);
+        assert_eq!(lut[30], 255);
+        assert_eq!(lut[20], 128);
+        assert_eq!(lut[0], 0);
+        assert_eq!(lut[200], 255);
+        assert!(lut.windows(2).all(|w| w[0] <= w[1]), "monotone");
+        // a flat frame keeps its values
+        let flat = stretch_table(&[77u8; 100]);
+        assert!(flat.iter().enumerate().all(|(v, &o)| o as usize == v));
+        // and the rendered overlay uses it, marks unchanged
+        let f = DecodedFrame {
+            data: px.clone(),
+            width: 100,
+            height: 10,
+            pixels: Pixels::Gray,
+        };
+        let marks = Marks {
+            tracks: vec![(3, Line::new(5.0, 5.0, 90.0, 5.0))],
+            detections: vec![],
+        };
+        let img = render(&f, &marks, Levels::Stretch);
+        let v = px[15]; // pixel (15, 0)
+        assert_eq!(img.get_pixel(15, 0).0, [lut[v as usize]; 3]);
+        assert_eq!(img.get_pixel(50, 5).0, TRACK_COLOURS[3]);
     }
 
     #[test]

@@ -132,6 +132,7 @@ pub fn main(args: ReplayArgs) -> CliResult {
         out: out.clone(),
         params,
         overlay: None,
+        overlay_levels: crate::overlay::Levels::AsIs,
         frame_limit,
         stream_timeout,
         progress: Progress::auto(args.quiet),

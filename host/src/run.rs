@@ -3,7 +3,7 @@
 //! ```text
 //! snowline run INPUT... --out DIR [--background BG] [--config FILE] [--set k=v]...
 //!              [--crop x,y,w,h] [--deinterlace] [--downscale N] [--seed S]
-//!              [--overlay DIR|FILE.mp4] [--frames N] [--stream-timeout S] [--jobs N] [--quiet]
+//!              [--overlay DIR|FILE.mp4 [--overlay-stretch]] [--frames N] [--stream-timeout S] [--jobs N] [--quiet]
 //! ```
 //!
 //! One INPUT writes its results into DIR. Several INPUTs, or one directory holding clips
@@ -31,7 +31,7 @@ use crate::cli::{CliError, CliResult};
 use crate::config::{self, Preset};
 use crate::input::{Decoder, FrameHash, InputError, InputKind, InputSpec, Next};
 use crate::output::{CountersJson, CsvOutputs, RowsJson, Summary, TimeJson};
-use crate::overlay::{Marks, Overlay};
+use crate::overlay::{Levels, Marks, Overlay};
 
 /// Exit code of a run stopped by SIGINT or SIGTERM.
 pub const EXIT_INTERRUPTED: i32 = 130;
@@ -76,6 +76,10 @@ pub struct RunArgs {
     /// video file (FILE.mp4) encoded with ffmpeg.
     #[arg(long, value_name = "DIR|FILE.mp4")]
     pub overlay: Option<PathBuf>,
+    /// Show each overlay frame contrast-stretched (1st percentile black, 99.5th white),
+    /// for dark footage; the pipeline still sees the input unchanged.
+    #[arg(long, requires = "overlay")]
+    pub overlay_stretch: bool,
     /// Stop after N frames (the run counts as completed).
     #[arg(long, value_name = "N")]
     pub frames: Option<u64>,
@@ -168,6 +172,8 @@ pub struct Job {
     pub params: Params,
     /// Overlay output.
     pub overlay: Option<PathBuf>,
+    /// How the overlay shows the input's gray levels.
+    pub overlay_levels: Levels,
     /// Stop after this many frames.
     pub frame_limit: Option<u64>,
     /// Live-input timeout.
@@ -514,7 +520,7 @@ pub fn run_job(job: &Job, stop: &AtomicBool) -> Result<Outcome, CliError> {
         Err(e) => return finish(summary, Status::Failed, Some(e.to_string())),
     };
     let mut overlay = match &job.overlay {
-        Some(o) => match Overlay::start(o, 30) {
+        Some(o) => match Overlay::start(o, 30, job.overlay_levels) {
             Ok(ov) => Some(ov),
             Err(m) => return finish(summary, Status::Failed, Some(m)),
         },
@@ -926,6 +932,11 @@ pub fn main(args: RunArgs) -> CliResult {
             out,
             params,
             overlay,
+            overlay_levels: if args.overlay_stretch {
+                Levels::Stretch
+            } else {
+                Levels::AsIs
+            },
             frame_limit: args.frames,
             progress: if batch {
                 Progress::Quiet
