@@ -765,6 +765,16 @@ pub const TABLE_4_1: [(&str, &str, &[f64]); 3] = [
     ),
 ];
 
+/// A sweep beyond the thesis's: the detector's shortest segment, the setting that
+/// trades false negatives (short truth pieces missed) against false positives (snow
+/// and texture fragments) most directly, so the curves can cross and give an equal
+/// error rate where Table 4.1's thresholds barely move them.
+pub const LENGTH_SWEEP: (&str, &str, &[f64]) = (
+    "length",
+    "detect.min_length",
+    &[6.0, 10.0, 14.0, 20.0, 30.0, 40.0],
+);
+
 struct Synthesised {
     clip: Frames,
     background: Frames,
@@ -944,13 +954,15 @@ pub fn report_main(args: ReportArgs) -> CliResult {
         .map_err(CliError)?,
     };
     let input = s.input();
-    md.push_str("## The sweeps of thesis Table 4.1 on `inspection`\n\n");
+    md.push_str("## The sweeps of thesis Table 4.1 on `inspection`, and the length floor\n\n");
     md.push_str(&format!(
-        "{} seeds per value; other parameters at their defaults.\n\n",
+        "{} seeds per value; other parameters at their defaults. The last sweep, \
+         `detect.min_length`, is not the thesis's: it is the setting that trades false \
+         negatives against false positives most directly.\n\n",
         seeds.len()
     ));
     let mut tracker_eers = Vec::new();
-    for (title, param, values) in TABLE_4_1 {
+    for (title, param, values) in TABLE_4_1.into_iter().chain([LENGTH_SWEEP]) {
         let r = sweep(&input, param, values, &seeds).map_err(CliError)?;
         let sub = dir.join(format!("sweep_{title}"));
         write_outputs(&r, &sub, &[]).map_err(CliError)?;
