@@ -65,6 +65,14 @@ const ALONG: [f32; N_ALONG] = [
 ];
 /// Σ ALONG.
 const ALONG_SUM: f32 = 9.575_933;
+/// Taps along the coarse filter of [`strength_coarse`] (the trackers' likelihood).
+pub const N_ALONG_COARSE: usize = 8;
+/// a(u) = exp(−8 t²), t = (i + ½)/N_ALONG_COARSE − ½: the same envelope at 8 taps.
+const ALONG_COARSE: [f32; N_ALONG_COARSE] = [
+    0.2162652, 0.4578334, 0.7548396, 0.9692332, 0.9692332, 0.7548396, 0.4578334, 0.2162652,
+];
+/// Σ ALONG_COARSE.
+const ALONG_COARSE_SUM: f32 = 4.796_343;
 /// The same envelope over one small filter's M_PER_FILTER taps.
 const ALONG_SMALL: [f32; M_PER_FILTER] = [0.3246525, 0.8824969, 0.8824969, 0.3246525];
 /// h(j s) = exp(−j² / 4.5) · sin(2π j / 12), j = 1..=N_ACROSS.
@@ -365,13 +373,35 @@ fn across_norm() -> f32 {
 /// assert!((strength(img, &Line::new(35.0, 9.5, 5.0, 9.5), &p) + g).abs() < 1e-4);
 /// ```
 pub fn strength(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) -> f32 {
+    filter_strength(img, line, params, &ALONG, ALONG_SUM)
+}
+
+/// The Gabor strength G of [`strength`] with the filter sampled at
+/// [`N_ALONG_COARSE`] = 8 points along the segment instead of 16 (the same envelope and
+/// across profile, normalised by the sum of its own taps): half the pixels read. An
+/// ideal step edge of contrast c still gives G ≈ c within the same tolerance (tested);
+/// on a textured or noisy patch it averages over fewer points, so it is a noisier
+/// estimate of the same quantity. The trackers weight their particles with it
+/// ([`crate::tracks::GaborScorer`]); detections, the tracks' reported strength and the
+/// modified Gabor use the full filter.
+pub fn strength_coarse(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) -> f32 {
+    filter_strength(img, line, params, &ALONG_COARSE, ALONG_COARSE_SUM)
+}
+
+fn filter_strength(
+    img: ImageView<'_, u8>,
+    line: &Line,
+    params: &GaborParams,
+    along: &[f32],
+    along_sum: f32,
+) -> f32 {
     let (data, w, h) = (img.data(), img.width(), img.height());
     let Some(f) = Frame::new(line, params, w, h) else {
         return 0.0;
     };
-    let dt = 1.0 / N_ALONG as f32;
-    let acc = f.response(data, w, h, 0.5 * dt, dt, &ALONG);
-    let g = acc / (ALONG_SUM * across_norm() * 255.0);
+    let dt = 1.0 / along.len() as f32;
+    let acc = f.response(data, w, h, 0.5 * dt, dt, along);
+    let g = acc / (along_sum * across_norm() * 255.0);
     if g.is_finite() {
         g
     } else {
@@ -394,7 +424,17 @@ pub fn strength(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) -> f3
 /// assert!((m - 1.0).abs() < 0.01);
 /// ```
 pub fn modified_strength(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) -> f32 {
-    let big = strength(img, line, params);
+    modified_strength_given(img, line, params, strength(img, line, params))
+}
+
+/// [`modified_strength`] when the caller already has `big` = [`strength`]`(img, line,
+/// params)` (the same result, one full filter fewer).
+pub fn modified_strength_given(
+    img: ImageView<'_, u8>,
+    line: &Line,
+    params: &GaborParams,
+    big: f32,
+) -> f32 {
     if big.is_nan() || big < params.min_strength || big <= 0.0 {
         return 0.0;
     }
@@ -504,6 +544,11 @@ mod tests {
             let t = (i as f32 + 0.5) / N_ALONG as f32 - 0.5;
             assert!(math::abs(a - math::exp(-8.0 * t * t)) < 1e-6);
         }
+        assert!(math::abs(ALONG_COARSE.iter().sum::<f32>() - ALONG_COARSE_SUM) < 1e-5);
+        for (i, &a) in ALONG_COARSE.iter().enumerate() {
+            let t = (i as f32 + 0.5) / N_ALONG_COARSE as f32 - 0.5;
+            assert!(math::abs(a - math::exp(-8.0 * t * t)) < 1e-6);
+        }
         for (i, &a) in ALONG_SMALL.iter().enumerate() {
             let t = (i as f32 + 0.5) / M_PER_FILTER as f32 - 0.5;
             assert!(math::abs(a - math::exp(-8.0 * t * t)) < 1e-6);
@@ -542,6 +587,48 @@ mod tests {
     }
 
     #[test]
+    fn coarse_filter_gives_the_contrast_of_an_ideal_step_too() {
+        let p = GaborParams::DEFAULT;
+        for &len in &[12.0f32, 30.0, 60.0, 120.0, 200.0] {
+            for deg in (0..360).step_by(17) {
+                for &off in &[0.0f32, 0.25, 0.5, 0.8] {
+                    let th = (deg as f32).to_radians();
+                    let l = seg(110.0 + off, 110.0 + 0.37 * off, th, len);
+                    for &(base, c) in &[(10.0f32, 25.0f32), (128.0, 51.0)] {
+                        let img = step_image(&l, base, c);
+                        let v = ImageView::new(&img, W, H).unwrap();
+                        let g = strength_coarse(v, &l, &p);
+                        let want = c / 255.0;
+                        assert!(
+                            math::abs(g - want) <= 0.06 * want,
+                            "len {len} deg {deg} off {off}: G {g} want {want}"
+                        );
+                        let gr = strength_coarse(v, &l.reversed(), &p);
+                        assert!(math::abs(gr + g) < 2e-4);
+                        // and it agrees with the full filter on the step
+                        let full = strength(v, &l, &p);
+                        assert!(math::abs(g - full) <= 0.03 * want, "{g} vs {full}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn modified_strength_given_the_strength_equals_modified_strength() {
+        let p = GaborParams::DEFAULT;
+        let l = seg(110.0, 110.0, 0.4, 120.0);
+        let img = step_image(&l, 20.0, 20.0);
+        let v = ImageView::new(&img, W, H).unwrap();
+        for &t in &[0.0f32, 0.3, 2.0, 4.0] {
+            let m = seg(110.0, 110.0 + t, 0.4 + 0.1 * t, 120.0 - 10.0 * t);
+            let a = modified_strength(v, &m, &p);
+            let b = modified_strength_given(v, &m, &p, strength(v, &m, &p));
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
+    }
+
+    #[test]
     fn constant_offset_does_not_change_strength() {
         let p = GaborParams::DEFAULT;
         let l = seg(100.0, 90.0, 0.7, 80.0);
@@ -568,39 +655,44 @@ mod tests {
             *v = (rng >> 24) as u8;
         }
         let img = ImageView::new(&px, W, H).unwrap();
-        for t in 0..20 {
-            let l = seg(
-                20.0 + 9.0 * t as f32,
-                30.0 + 7.0 * t as f32,
-                0.3 * t as f32,
-                10.0 + 8.0 * t as f32,
-            );
-            let len = l.length();
-            let (s, c) = math::sin_cos(l.theta());
-            let step = math::clamp(p.width_per_length * len, p.min_step, p.max_step);
-            let (mut acc, mut norm) = (0.0f64, 0.0f64);
-            for i in 0..N_ALONG {
-                let u = ((i as f32 + 0.5) / N_ALONG as f32 - 0.5) * len;
-                let su = len / 4.0;
-                let a = math::exp(-u * u / (2.0 * su * su));
-                let (cx, cy) = l.centre();
-                for j in 1..=N_ACROSS {
-                    let v = j as f32 * step;
-                    let sv = 1.5 * step;
-                    let hv = math::exp(-v * v / (2.0 * sv * sv))
-                        * math::sin(core::f32::consts::TAU * v / (12.0 * step));
-                    let (x, y) = (cx + u * c, cy + u * s);
-                    let b = sample(&px, W, H, x - v * s, y + v * c);
-                    let d = sample(&px, W, H, x + v * s, y - v * c);
-                    acc += (a * hv) as f64 * (b - d) as f64;
-                    norm += (a * hv) as f64;
+        type Filter = fn(ImageView<'_, u8>, &Line, &GaborParams) -> f32;
+        let filters: [(usize, Filter); 2] =
+            [(N_ALONG, strength), (N_ALONG_COARSE, strength_coarse)];
+        for &(n_along, filter) in &filters {
+            for t in 0..20 {
+                let l = seg(
+                    20.0 + 9.0 * t as f32,
+                    30.0 + 7.0 * t as f32,
+                    0.3 * t as f32,
+                    10.0 + 8.0 * t as f32,
+                );
+                let len = l.length();
+                let (s, c) = math::sin_cos(l.theta());
+                let step = math::clamp(p.width_per_length * len, p.min_step, p.max_step);
+                let (mut acc, mut norm) = (0.0f64, 0.0f64);
+                for i in 0..n_along {
+                    let u = ((i as f32 + 0.5) / n_along as f32 - 0.5) * len;
+                    let su = len / 4.0;
+                    let a = math::exp(-u * u / (2.0 * su * su));
+                    let (cx, cy) = l.centre();
+                    for j in 1..=N_ACROSS {
+                        let v = j as f32 * step;
+                        let sv = 1.5 * step;
+                        let hv = math::exp(-v * v / (2.0 * sv * sv))
+                            * math::sin(core::f32::consts::TAU * v / (12.0 * step));
+                        let (x, y) = (cx + u * c, cy + u * s);
+                        let b = sample(&px, W, H, x - v * s, y + v * c);
+                        let d = sample(&px, W, H, x + v * s, y - v * c);
+                        acc += (a * hv) as f64 * (b - d) as f64;
+                        norm += (a * hv) as f64;
+                    }
                 }
+                let want = (acc / norm / 255.0) as f32;
+                let g = filter(img, &l, &p);
+                // the in-frame fast path samples at 1/1024 px: on white noise (neighbours
+                // differ by up to 255) that moves G by well under 1e-3
+                assert!(math::abs(g - want) < 1e-3, "{t}: {g} vs {want}");
             }
-            let want = (acc / norm / 255.0) as f32;
-            let g = strength(img, &l, &p);
-            // the in-frame fast path samples at 1/1024 px: on white noise (neighbours
-            // differ by up to 255) that moves G by well under 1e-3
-            assert!(math::abs(g - want) < 1e-3, "{t}: {g} vs {want}");
         }
     }
 

@@ -26,10 +26,20 @@
 //!    with particles drawn around the detection (eq. 3.4); a newborn then runs one
 //!    filter step on the same frame with zero motion (Algorithm 7 line 9) and the
 //!    survival test (a newborn is not confirmed, so it must pass at once).
-//!    **Full pool:** spawning happens after step 3 has freed the slots of this frame's
-//!    dead trackers; a detection that still finds no free slot is dropped and counted in
-//!    [`TrackCounters::pool_full`]. Established trackers are never evicted for a new
-//!    detection: marine snow is often stronger than the edges worth keeping.
+//!    The pool holds at most `pool_size` trackers (`M`, a runtime parameter up to
+//!    [`M_MAX`]; lowering it never kills a tracker, it only stops spawning until the pool
+//!    has shrunk below it). **Full pool:** spawning happens after step 3 has freed the
+//!    slots of this frame's dead trackers. A detection that still finds the pool full
+//!    may *replace* the weakest unprotected tracker (`replace` = 1), if the detection's
+//!    G × length exceeds that tracker's mean's G × length and the newborn passes its
+//!    survival test (counted in [`TrackCounters::replaced`] and `spawned`); otherwise it
+//!    is dropped and counted in [`TrackCounters::pool_full`]. *Protected* — never
+//!    replaced — are trackers born this frame, trackers that passed this frame with a
+//!    matched detection, and confirmed trackers that passed this frame and were matched
+//!    within the last `stale_after` frames: an established, well-supported track keeps
+//!    its id, and marine snow (short, and never confirmed) can only displace unconfirmed,
+//!    coasting or stale trackers weaker than itself. Replaceable trackers are ranked by
+//!    score, then the younger (higher id) first, so the choice does not depend on slots.
 //! 5. **Merge.** Trackers are visited strongest first and each removes every weaker
 //!    tracker whose mean is within `merge_threshold` of its own (thesis: "only the
 //!    particle filter with the strongest mean edge strength is retained"). "Stronger"
@@ -50,10 +60,13 @@
 //!
 //! **Cost per frame**: at most `M_MAX·D_MAX` cheap similarity pre-tests (+ exact S for
 //! the plausible pairs) for matching, `M_MAX²/2` for merging, and per tracker
-//! `particles + 2` Gabor strengths and one modified Gabor strength; everything else is
-//! O(particles). With the defaults (32 trackers × 30 particles) that is 1,024 Gabor
-//! evaluations and 32 modified Gabor evaluations, whatever the image contains. No
-//! allocation; the pool is about 17 KiB, `const fn new()`.
+//! `particles` coarse + 1 full Gabor strengths and one modified Gabor strength (reusing that full strength); everything else is
+//! O(particles); at most `D_MAX` newborns (one filter step each) per frame, whether or
+//! not the pool is full. The particles' likelihood uses the coarse Gabor filter
+//! ([`gabor::strength_coarse`], 48 pixel reads instead of 96); the mean's strength and
+//! modified strength the full one. With 32 trackers × 30 particles that is 960 coarse
+//! and 32 full Gabor evaluations and 32 modified Gabor evaluations, whatever the image
+//! contains. No allocation; the pool is `M_MAX`·540 + 4 bytes, `const fn new()`.
 
 use crate::detect::Detection;
 use crate::flow::Motion;
@@ -65,8 +78,8 @@ use crate::particle::{self, Filter, FilterConfig, Particle, Spread};
 use crate::similarity::similarity;
 use crate::{detect, math};
 
-/// Tracker pool capacity `M`.
-pub const M_MAX: usize = 32;
+/// Tracker pool capacity (the largest `pool_size`).
+pub const M_MAX: usize = 48;
 /// Particles per tracker `N` (capacity; the `particles` parameter may use fewer).
 pub const N_PARTICLES: usize = particle::N_MAX;
 
@@ -123,6 +136,14 @@ pub struct TrackParams {
     pub min_length: f32,
     /// Particles per tracker (at most `N_PARTICLES`).
     pub particles: u32,
+    /// Trackers the pool may hold, `M` (at most `M_MAX`).
+    pub pool_size: u32,
+    /// Full pool: 1 lets a stronger unmatched detection replace the weakest unprotected
+    /// tracker, 0 drops it.
+    pub replace: u32,
+    /// Frames without a matched detection after which a confirmed tracker is no longer
+    /// protected from replacement (0: confirmed trackers are never stale).
+    pub stale_after: u32,
 }
 
 impl TrackParams {
@@ -146,6 +167,9 @@ impl TrackParams {
         confirm: 5,
         min_length: 30.0,
         particles: N_PARTICLES as u32,
+        pool_size: M_MAX as u32,
+        replace: 1,
+        stale_after: 0,
     };
 
     fn filter_config(&self, width: usize, height: usize) -> FilterConfig {
@@ -251,6 +275,27 @@ impl Tunable for TrackParams {
             N_PARTICLES as f64,
             true,
         ),
+        field(
+            "pool_size",
+            "trackers the pool may hold (at most the build's M_MAX = 48)",
+            1.0,
+            M_MAX as f64,
+            true,
+        ),
+        field(
+            "replace",
+            "full pool: 1 = a stronger unmatched detection replaces the weakest unprotected track, 0 = it is dropped",
+            0.0,
+            1.0,
+            true,
+        ),
+        field(
+            "stale_after",
+            "frames without a matched detection after which a confirmed track may be replaced (0 = never)",
+            0.0,
+            1000.0,
+            true,
+        ),
     ];
 
     fn get(&self, name: &str) -> Option<f64> {
@@ -272,6 +317,9 @@ impl Tunable for TrackParams {
             "confirm" => self.confirm as f64,
             "min_length" => self.min_length as f64,
             "particles" => self.particles as f64,
+            "pool_size" => self.pool_size as f64,
+            "replace" => self.replace as f64,
+            "stale_after" => self.stale_after as f64,
             _ => return None,
         })
     }
@@ -296,6 +344,9 @@ impl Tunable for TrackParams {
             "confirm" => self.confirm = value as u32,
             "min_length" => self.min_length = v,
             "particles" => self.particles = value as u32,
+            "pool_size" => self.pool_size = value as u32,
+            "replace" => self.replace = value as u32,
+            "stale_after" => self.stale_after = value as u32,
             _ => {}
         }
     }
@@ -326,6 +377,9 @@ pub struct TrackCounters {
     pub exited: u32,
     /// Detections that matched an existing tracker.
     pub matched: u32,
+    /// Trackers replaced by a stronger unmatched detection when the pool was full (each
+    /// replacement is also counted in `spawned`).
+    pub replaced: u32,
 }
 
 impl TrackCounters {
@@ -337,6 +391,7 @@ impl TrackCounters {
         pool_full: 0,
         exited: 0,
         matched: 0,
+        replaced: 0,
     };
 
     /// Adds `o` into `self` (saturating).
@@ -347,6 +402,7 @@ impl TrackCounters {
         self.pool_full = self.pool_full.saturating_add(o.pool_full);
         self.exited = self.exited.saturating_add(o.exited);
         self.matched = self.matched.saturating_add(o.matched);
+        self.replaced = self.replaced.saturating_add(o.replaced);
     }
 }
 
@@ -360,6 +416,17 @@ pub trait EdgeScorer {
     fn strength(&self, line: &Line) -> f32;
     /// Modified Gabor strength of `line` (≈ 1 for a long uniform edge).
     fn support(&self, line: &Line) -> f32;
+    /// The strength a particle's likelihood uses (eq. 3.6): by default [`strength`]
+    /// (`Self::strength`); [`GaborScorer`] uses the coarser [`gabor::strength_coarse`].
+    fn likelihood(&self, line: &Line) -> f32 {
+        self.strength(line)
+    }
+    /// [`support`](Self::support) when the caller already has `strength` =
+    /// `self.strength(line)` (a scorer may reuse it).
+    fn support_given(&self, line: &Line, strength: f32) -> f32 {
+        let _ = strength;
+        self.support(line)
+    }
 }
 
 /// The Gabor filters of [`crate::gabor`] on one frame.
@@ -381,6 +448,12 @@ impl EdgeScorer for GaborScorer<'_> {
     fn support(&self, line: &Line) -> f32 {
         gabor::modified_strength(self.img, line, &self.params)
     }
+    fn likelihood(&self, line: &Line) -> f32 {
+        gabor::strength_coarse(self.img, line, &self.params)
+    }
+    fn support_given(&self, line: &Line, strength: f32) -> f32 {
+        gabor::modified_strength_given(self.img, line, &self.params, strength)
+    }
 }
 
 /// One live tracker.
@@ -393,6 +466,8 @@ struct Tracker {
     filter: Filter,
     line: Line,
     strength: f32,
+    /// Frames since a detection last matched (0: matched this frame).
+    since_match: u16,
     visible: bool,
 }
 
@@ -420,8 +495,8 @@ impl Tracker {
             return Fate::Exited;
         }
         let g = scorer.strength(&line);
+        let support = scorer.support_given(&line, g);
         let strength = if g.is_finite() { g } else { 0.0 };
-        let support = scorer.support(&line);
         // A rigid edge moves with the frame's motion: while a tracker is unconfirmed, a
         // mean that jumped away from its prediction is chasing snow and fails. (A
         // confirmed tracker may jump back onto its edge after coasting.)
@@ -479,6 +554,27 @@ fn sim(a: &Line, b: &Line) -> f32 {
     }
 }
 
+/// G × length of a tracker's mean (0 for a non-finite or negative strength): the
+/// replacement policy's measure, the same as the merge order's.
+fn tracker_score(t: &Tracker) -> f32 {
+    let v = t.strength * t.line.length();
+    if v.is_finite() && v > 0.0 {
+        v
+    } else {
+        0.0
+    }
+}
+
+/// G × length of a detection.
+fn detection_score(d: &Detection) -> f32 {
+    let v = d.strength * d.line.length();
+    if v.is_finite() {
+        v
+    } else {
+        0.0
+    }
+}
+
 fn usable(d: &Detection) -> bool {
     d.line.is_finite() && d.strength.is_finite() && d.strength > 0.0 && d.line.length() > 0.0
 }
@@ -529,6 +625,36 @@ impl TrackPool {
             .flatten()
             .find(|t| t.id == id)
             .map(|t| t.filter.particles())
+    }
+
+    /// The tracker a stronger unmatched detection may replace when the pool is full, and
+    /// its score (G × length of its mean): the lowest-scoring tracker that is not
+    /// *protected*. Protected are trackers born this frame, trackers that passed this
+    /// frame with a matched detection, and confirmed trackers that passed this frame and
+    /// were matched within the last `stale_after` frames (well-supported established
+    /// tracks keep their ids). Ties go to the younger tracker (higher id), so the choice
+    /// does not depend on slot order.
+    fn weakest_unprotected(&self, p: &TrackParams) -> Option<(usize, f32)> {
+        let mut best: Option<(usize, f32, u32)> = None;
+        for (slot, t) in self.slots.iter().enumerate() {
+            let Some(t) = t else { continue };
+            let fresh = p.stale_after == 0 || u32::from(t.since_match) < p.stale_after;
+            let protected = t.age == 0
+                || (t.visible && t.since_match == 0)
+                || (t.visible && t.hits >= p.confirm && fresh);
+            if protected {
+                continue;
+            }
+            let score = tracker_score(t);
+            let weaker = match best {
+                None => true,
+                Some((_, s, id)) => score < s || (score == s && t.id > id),
+            };
+            if weaker {
+                best = Some((slot, score, t.id));
+            }
+        }
+        best.map(|(slot, s, _)| (slot, s))
     }
 
     fn alloc_id(&mut self) -> u32 {
@@ -607,7 +733,12 @@ impl TrackPool {
             let Some(t) = slot else { continue };
             t.filter.apply_motion(&map, &cfg);
             let det = bd.and_then(|(_, di)| dets.get(di)).map(|d| d.line.params());
-            let est = t.filter.step(det.as_ref(), &cfg, |l| scorer.strength(l));
+            t.since_match = if det.is_some() {
+                0
+            } else {
+                t.since_match.saturating_add(1)
+            };
+            let est = t.filter.step(det.as_ref(), &cfg, |l| scorer.likelihood(l));
             t.age = t.age.saturating_add(1);
             match t.judge(&est.mean, pr, scorer, params, (wf, hf)) {
                 Fate::Lives => {}
@@ -630,16 +761,31 @@ impl TrackPool {
             }
         }
         sort_by_key_desc(&mut order, |&di| dets.get(di).map_or(0.0, |d| d.strength));
+        let cap = (params.pool_size as usize).clamp(1, M_MAX);
         for &di in order.iter() {
             let Some(d) = dets.get(di) else { continue };
-            let Some(free) = self.slots.iter().position(|s| s.is_none()) else {
+            let live = self.slots.iter().filter(|s| s.is_some()).count();
+            let free = if live < cap {
+                self.slots.iter().position(|s| s.is_none())
+            } else {
+                None
+            };
+            // Full pool: the weakest unprotected tracker, if this detection is stronger.
+            let victim = match free {
+                Some(_) => None,
+                None if params.replace != 0 => self
+                    .weakest_unprotected(params)
+                    .filter(|&(_, score)| detection_score(d) > score),
+                None => None,
+            };
+            let Some(slot) = free.or(victim.map(|(v, _)| v)) else {
                 c.pool_full += 1;
                 continue;
             };
             let id = self.alloc_id();
             let mu = d.line.params();
             let mut filter = Filter::new(&mu, &cfg, particle::stream(seed, id));
-            let est = filter.step(Some(&mu), &cfg, |l| scorer.strength(l));
+            let est = filter.step(Some(&mu), &cfg, |l| scorer.likelihood(l));
             let mut t = Tracker {
                 id,
                 age: 0,
@@ -648,17 +794,28 @@ impl TrackPool {
                 filter,
                 line: d.line,
                 strength: d.strength,
+                since_match: 0,
                 visible: false,
             };
-            c.spawned += 1;
             match t.judge(&est.mean, &d.line, scorer, params, (wf, hf)) {
                 Fate::Lives => {
-                    if let Some(s) = self.slots.get_mut(free) {
+                    c.spawned += 1;
+                    if victim.is_some() {
+                        c.replaced += 1;
+                    }
+                    if let Some(s) = self.slots.get_mut(slot) {
                         *s = Some(t);
                     }
                 }
-                Fate::Weak => c.removed += 1,
-                Fate::Exited => c.exited += 1,
+                // a newborn that fails at once takes no slot (and evicts nobody)
+                Fate::Weak => {
+                    c.spawned += 1;
+                    c.removed += 1;
+                }
+                Fate::Exited => {
+                    c.spawned += 1;
+                    c.exited += 1;
+                }
             }
         }
 
@@ -977,24 +1134,148 @@ mod tests {
         v
     }
 
+    /// A pool of 32 for the 40 edges of the grid.
+    const P32: TrackParams = TrackParams {
+        pool_size: 32,
+        ..TrackParams::DEFAULT
+    };
+
     #[test]
     fn full_pool_drops_extra_detections_counts_them_and_keeps_established_tracks() {
         let edges = grid_edges();
         let w = World::new(&edges);
-        let p = TrackParams::DEFAULT;
+        let p = P32;
         let mut pool = TrackPool::new();
         let mut out = Tracks::new();
         let dets: heapless::Vec<Detection, 64> = edges.iter().map(|(l, c)| det(*l, *c)).collect();
-        // first only the 32 weakest, then all 40
+        // first only the 32 weakest until they are confirmed, then all 40: the 8 stronger
+        // detections find 32 established, matched tracks and are dropped
         let c = pool.step(&w, &still(), &dets[..32], &p, 1, &mut out);
         assert_eq!((c.spawned, c.pool_full, pool.len()), (32, 0, 32), "{c:?}");
         let ids: heapless::Vec<u32, 32> = out.iter().map(|t| t.id).collect();
+        for _ in 0..p.confirm {
+            pool.step(&w, &still(), &dets[..32], &p, 1, &mut out);
+        }
         let c = pool.step(&w, &still(), &dets, &p, 1, &mut out);
-        assert_eq!((c.spawned, c.pool_full, c.matched), (0, 8, 32), "{c:?}");
+        assert_eq!(
+            (c.spawned, c.pool_full, c.matched, c.replaced),
+            (0, 8, 32, 0),
+            "{c:?}"
+        );
         assert_eq!(
             out.iter().map(|t| t.id).collect::<heapless::Vec<u32, 32>>(),
             ids
         );
+    }
+
+    /// Ids of the live trackers, sorted.
+    fn live_ids(pool: &TrackPool) -> heapless::Vec<u32, M_MAX> {
+        let mut v: heapless::Vec<u32, M_MAX> = pool.slots.iter().flatten().map(|t| t.id).collect();
+        v.sort_unstable();
+        v
+    }
+
+    #[test]
+    fn full_pool_replaces_the_weakest_unconfirmed_trackers_by_stronger_detections() {
+        let edges = grid_edges();
+        let w = World::new(&edges);
+        let p = P32;
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        let dets: heapless::Vec<Detection, 64> = edges.iter().map(|(l, c)| det(*l, *c)).collect();
+        // 32 newborns on the 32 weakest edges, spawned strongest first: id 31 − i on edge i
+        pool.step(&w, &still(), &dets[..32], &p, 1, &mut out);
+        // next frame only the 8 strongest edges are detected: the unmatched, unconfirmed
+        // trackers are not protected, and the 8 weakest of them give way
+        let c = pool.step(&w, &still(), &dets[32..], &p, 1, &mut out);
+        assert_eq!(
+            (c.spawned, c.replaced, c.pool_full, pool.len()),
+            (8, 8, 0, 32),
+            "{c:?}"
+        );
+        // edges 0..8 (ids 24..32) gave way to ids 32..40
+        let want: heapless::Vec<u32, M_MAX> = (0..24).chain(32..40).collect();
+        assert_eq!(live_ids(&pool), want);
+        // detections weaker than every tracker replace nothing
+        let mut pool = TrackPool::new();
+        pool.step(&w, &still(), &dets[8..], &p, 1, &mut out);
+        let weak: heapless::Vec<Detection, 8> = edges
+            .iter()
+            .take(8)
+            .map(|(l, c)| det(*l, 0.3 * c))
+            .collect();
+        let c = pool.step(&w, &still(), &weak, &p, 1, &mut out);
+        assert_eq!((c.spawned, c.replaced, c.pool_full), (0, 0, 8), "{c:?}");
+        // and with replace = 0 nothing is replaced at all
+        let q = TrackParams { replace: 0, ..P32 };
+        let mut pool = TrackPool::new();
+        pool.step(&w, &still(), &dets[..32], &q, 1, &mut out);
+        let c = pool.step(&w, &still(), &dets[32..], &q, 1, &mut out);
+        assert_eq!((c.spawned, c.replaced, c.pool_full), (0, 0, 8), "{c:?}");
+    }
+
+    #[test]
+    fn confirmed_trackers_become_replaceable_only_after_stale_after_unmatched_frames() {
+        let edges = grid_edges();
+        let w = World::new(&edges);
+        let p = TrackParams {
+            stale_after: 10,
+            ..P32
+        };
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        let dets: heapless::Vec<Detection, 64> = edges.iter().map(|(l, c)| det(*l, *c)).collect();
+        for _ in 0..=p.confirm {
+            pool.step(&w, &still(), &dets[..32], &p, 1, &mut out);
+        }
+        // the edges stay visible but the detector stops finding them: the tracks carry on
+        // (what trackers are for) and are protected for stale_after frames
+        for k in 1..p.stale_after {
+            let c = pool.step(&w, &still(), &dets[32..], &p, 1, &mut out);
+            assert_eq!((c.replaced, c.pool_full), (0, 8), "frame {k}: {c:?}");
+        }
+        let c = pool.step(&w, &still(), &dets[32..], &p, 1, &mut out);
+        assert_eq!((c.replaced, c.pool_full, pool.len()), (8, 0, 32), "{c:?}");
+        // stale_after = 0: never stale
+        let q = TrackParams {
+            stale_after: 0,
+            ..p
+        };
+        let mut pool = TrackPool::new();
+        for _ in 0..=q.confirm {
+            pool.step(&w, &still(), &dets[..32], &q, 1, &mut out);
+        }
+        for _ in 0..30 {
+            let c = pool.step(&w, &still(), &dets[32..], &q, 1, &mut out);
+            assert_eq!(c.replaced, 0, "{c:?}");
+        }
+    }
+
+    #[test]
+    fn pool_size_bounds_the_live_trackers_up_to_m_max() {
+        let mut edges = grid_edges();
+        for i in 0..8 {
+            let x = 20.0 + 40.0 * i as f32;
+            edges
+                .push((Line::new(x, 170.0, x + 30.0, 170.0), 0.3))
+                .unwrap();
+        }
+        let w = World::new(&edges);
+        let dets: heapless::Vec<Detection, 64> = edges.iter().map(|(l, c)| det(*l, *c)).collect();
+        for (size, want) in [(8u32, 8usize), (32, 32), (M_MAX as u32, 48)] {
+            let p = TrackParams {
+                pool_size: size,
+                ..TrackParams::DEFAULT
+            };
+            assert!(p.validate().is_ok());
+            let mut pool = TrackPool::new();
+            let mut out = Tracks::new();
+            let c = pool.step(&w, &still(), &dets, &p, 1, &mut out);
+            assert_eq!(pool.len(), want.min(edges.len()), "{size}: {c:?}");
+            assert_eq!(c.pool_full as usize, edges.len() - pool.len(), "{c:?}");
+        }
+        let mut p = TrackParams::DEFAULT;
+        assert!(p.set("pool_size", (M_MAX + 1) as f64).is_err());
     }
 
     #[test]

@@ -13,8 +13,9 @@ use snowline_core::detect::Detection;
 use snowline_core::flow::{Motion, NoMotion};
 use snowline_core::gabor::GaborParams;
 use snowline_core::geometry::Affine;
+use snowline_core::geometry::Line;
 use snowline_core::image::ImageView;
-use snowline_core::tracks::{GaborScorer, TrackParams, TrackPool, Tracks};
+use snowline_core::tracks::{EdgeScorer, GaborScorer, TrackParams, TrackPool, Tracks};
 
 const GP: GaborParams = GaborParams::DEFAULT;
 
@@ -26,6 +27,23 @@ const STILL: Motion = Motion {
     valid: true,
     reason: NoMotion::None,
 };
+
+/// The trackers' scoring before the coarse likelihood: every particle weighted by the
+/// full 16-tap Gabor filter, and the modified Gabor recomputing the mean's strength. The
+/// baseline of the `likelihood` ratio below (same process, same scene).
+struct FullScorer<'a>(GaborScorer<'a>);
+
+impl EdgeScorer for FullScorer<'_> {
+    fn size(&self) -> (usize, usize) {
+        self.0.size()
+    }
+    fn strength(&self, line: &Line) -> f32 {
+        self.0.strength(line)
+    }
+    fn support(&self, line: &Line) -> f32 {
+        self.0.support(line)
+    }
+}
 
 /// A pool with one tracker per detection, after a few frames to settle.
 fn warmed(img: ImageView<'_, u8>, dets: &[Detection], p: &TrackParams) -> Box<TrackPool> {
@@ -86,15 +104,15 @@ fn steps_only() -> bool {
     let img = ImageView::new(&px, w, h).unwrap();
     let mut pool = warmed(img, dets, &p);
     let mut out = Tracks::new();
+    // SNOWLINE_TRACK_FULL=1: weight the particles with the full filter (the baseline)
+    let full = var("SNOWLINE_TRACK_FULL", 0) != 0;
     for _ in 0..n {
-        pool.step(
-            &GaborScorer { img, params: GP },
-            &STILL,
-            dets,
-            &p,
-            1,
-            &mut out,
-        );
+        let g = GaborScorer { img, params: GP };
+        if full {
+            pool.step(&FullScorer(g), &STILL, dets, &p, 1, &mut out);
+        } else {
+            pool.step(&g, &STILL, dets, &p, 1, &mut out);
+        }
     }
     println!("{n} steps, {} live trackers", pool.len());
     true
@@ -236,6 +254,58 @@ fn main() {
         }
         black_box(s);
     });
+    let coarse = median(300, || {
+        let mut s = 0.0f32;
+        for d in dets.iter() {
+            for _ in 0..30 {
+                s += snowline_core::gabor::strength_coarse(img, black_box(&d.line), &GP);
+            }
+            let g = snowline_core::gabor::strength(img, &d.line, &GP);
+            s += g + snowline_core::gabor::modified_strength_given(img, &d.line, &GP, g);
+        }
+        black_box(s);
+    });
+    // the same 32x30 step with the full filter for every particle (the scoring before the
+    // coarse likelihood), interleaved with the current one so that both see the same load
+    let (mut full_t, mut coarse_t) = (Vec::new(), Vec::new());
+    let mut pool_full = warmed(img, &dets, &p);
+    let mut pool_coarse = warmed(img, &dets, &p);
+    for _ in 0..300 {
+        let s = Instant::now();
+        pool_full.step(
+            &FullScorer(GaborScorer { img, params: GP }),
+            &STILL,
+            &dets,
+            &p,
+            1,
+            &mut out,
+        );
+        full_t.push(s.elapsed());
+        let s = Instant::now();
+        pool_coarse.step(
+            &GaborScorer { img, params: GP },
+            &STILL,
+            &dets,
+            &p,
+            1,
+            &mut out,
+        );
+        coarse_t.push(s.elapsed());
+    }
+    full_t.sort();
+    coarse_t.sort();
+    println!(
+        "  32x30 step, full-filter likelihood {:.1} us, coarse likelihood {:.1} us: {:.2}x faster",
+        full_t[150].as_secs_f64() * 1e6,
+        coarse_t[150].as_secs_f64() * 1e6,
+        full_t[150].as_secs_f64() / coarse_t[150].as_secs_f64()
+    );
+    println!(
+        "  Gabor evaluations of one step: full-filter scoring {:.1} us, coarse scoring {:.1} us ({:.2}x)",
+        gabor.as_secs_f64() * 1e6,
+        coarse.as_secs_f64() * 1e6,
+        gabor.as_secs_f64() / coarse.as_secs_f64()
+    );
     let mut pool = warmed(img, &dets, &p);
     let t32 = median(300, || {
         pool.step(
@@ -250,8 +320,8 @@ fn main() {
     println!(
         "  32x30 step {:.1} us; its Gabor evaluations alone {:.1} us ({:.0} % of the step)",
         t32.as_secs_f64() * 1e6,
-        gabor.as_secs_f64() * 1e6,
-        100.0 * gabor.as_secs_f64() / t32.as_secs_f64()
+        coarse.as_secs_f64() * 1e6,
+        100.0 * coarse.as_secs_f64() / t32.as_secs_f64()
     );
     c.final_summary();
 }

@@ -97,6 +97,9 @@ pub struct CountersJson {
     pub track_merged: u64,
     /// Detections that found the tracker pool full.
     pub track_pool_full: u64,
+    /// Trackers replaced by a stronger detection when the pool was full.
+    #[serde(default)]
+    pub track_replaced: u64,
 }
 
 impl From<&Counters> for CountersJson {
@@ -110,6 +113,7 @@ impl From<&Counters> for CountersJson {
             track_removed: c.track.removed as u64,
             track_merged: c.track.merged as u64,
             track_pool_full: c.track.pool_full as u64,
+            track_replaced: c.track.replaced as u64,
         }
     }
 }

@@ -2,7 +2,7 @@
 //! state over 10,000 steps, and a step with a full pool and a full detection list runs
 //! on a 64 KiB stack (issue 5).
 //!
-//! The scene is a dense grid of bright bars (far more than `M_MAX` = 32 trackable edges
+//! The scene is a dense grid of bright bars (far more than `M_MAX` = 48 trackable edges
 //! and `D_MAX` = 64 detectable ones) drifting and wobbling, with snow, so every capacity
 //! of the tracker is exercised: the counters must show the pool full and the detection
 //! list at capacity, or the test proves nothing.
@@ -231,7 +231,7 @@ fn compact_steps_with_a_full_pool_and_full_detection_lists_allocate_nothing() {
     assert!(t.track.pool_full > 0, "the tracker pool never filled");
 }
 
-/// 32 live trackers and 64 detections: the largest tracker step there is.
+/// `M_MAX` live trackers and 64 detections: the largest tracker step there is.
 fn full_pool_and_detections() -> (Vec<u8>, Vec<Detection>, Box<TrackPool>) {
     let px = busy_frame(0);
     let img = ImageView::new(&px, W, H).unwrap();
@@ -306,7 +306,11 @@ fn a_step_with_a_full_pool_and_a_full_detection_list_runs_on_a_64_kib_stack() {
         .join()
         .expect("the tracker step overflowed or panicked on a 64 KiB stack");
     println!("full pool step counters: {c:?}");
-    assert_eq!(c.0.pool_full as usize + c.0.matched as usize, D_MAX);
+    // every detection matched a tracker, started one (replacing a weaker one) or was refused
+    assert_eq!(
+        c.0.pool_full as usize + c.0.matched as usize + c.0.spawned as usize,
+        D_MAX
+    );
     assert_eq!(c.1, M_MAX);
 }
 
