@@ -304,16 +304,16 @@ impl Frame {
     /// [`Frame::response`] when every tap is inside: fixed-point coordinates stepped
     /// along each of the 2·N_ACROSS rails, integer bilinear interpolation.
     fn response_fixed(&self, data: &[u8], w: usize, t0: f32, dt: f32, along: &[f32]) -> f32 {
-        let sx = math::round(dt * self.dx * ONE) as i32;
-        let sy = math::round(dt * self.dy * ONE) as i32;
+        let sx = to_fixed(dt * self.dx);
+        let sy = to_fixed(dt * self.dy);
         let bx = self.x1 + t0 * self.dx;
         let by = self.y1 + t0 * self.dy;
         let mut total = 0.0;
         for (&(ox, oy), &hj) in self.off.iter().zip(ACROSS.iter()) {
             let mut rail = 0.0;
             for sign in [1.0f32, -1.0] {
-                let mut x = math::round((bx + sign * ox) * ONE) as i32;
-                let mut y = math::round((by + sign * oy) * ONE) as i32;
+                let mut x = to_fixed(bx + sign * ox);
+                let mut y = to_fixed(by + sign * oy);
                 let mut acc = 0.0f32;
                 for &a in along {
                     acc += a * bilinear_fixed(data, w, x, y) as f32;
@@ -328,8 +328,22 @@ impl Frame {
     }
 }
 
+/// `v` (pixels) in fixed point, rounded to the nearest 2^−FB px with halves away from
+/// zero like `math::round(v · 2^FB)`, without the libm call (ties of the sum v·2^FB ± ½
+/// may round the other way: a 1/1024 px difference; the same IEEE operations on every
+/// target). Used on the in-frame path only, where |v·2^FB| < 2^25.
+#[inline]
+fn to_fixed(v: f32) -> i32 {
+    let s = v * ONE;
+    if s >= 0.0 {
+        (s + 0.5) as i32
+    } else {
+        -((0.5 - s) as i32)
+    }
+}
+
 /// Bilinear sample at fixed-point (x, y) (`FB` fractional bits, both ≥ 0 with x + 1, y + 1
-/// inside), times 2^(2·FB).
+/// inside), times 2^(2·FB). A pixel outside the data reads 0 (never a panic).
 #[inline]
 fn bilinear_fixed(data: &[u8], w: usize, x: i32, y: i32) -> i32 {
     let (xi, yi) = ((x >> FB) as usize, (y >> FB) as usize);
@@ -337,15 +351,9 @@ fn bilinear_fixed(data: &[u8], w: usize, x: i32, y: i32) -> i32 {
     let fy = y & ((1 << FB) - 1);
     // wrapping: a coordinate outside the frame must read 0, never overflow
     let i = yi.wrapping_mul(w).wrapping_add(xi);
-    let (a, b) = match data.get(i..i.wrapping_add(2)) {
-        Some(&[a, b]) => (a as i32, b as i32),
-        _ => (0, 0),
-    };
     let j = i.wrapping_add(w);
-    let (c, d) = match data.get(j..j.wrapping_add(2)) {
-        Some(&[c, d]) => (c as i32, d as i32),
-        _ => (0, 0),
-    };
+    let px = |k: usize| data.get(k).map_or(0, |&v| v as i32);
+    let (a, b, c, d) = (px(i), px(i.wrapping_add(1)), px(j), px(j.wrapping_add(1)));
     let top = (a << FB) + (b - a) * fx;
     let bot = (c << FB) + (d - c) * fx;
     (top << FB) + (bot - top) * fy
