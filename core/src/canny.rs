@@ -12,9 +12,9 @@
 //! 2. **Gradient** by the 3x3 Sobel operator on the smoothed image (border pixels
 //!    replicate their neighbour, as `scipy.ndimage.sobel`'s `reflect` mode does one pixel
 //!    out). Magnitudes are in Sobel units of the 0..255 image (an ideal step of
-//!    contrast c smoothed by σ peaks at 8c / (σ√(2π))) and are stored as a 16-bit float
-//!    code (5-bit exponent, 11-bit mantissa: relative error < 0.05% over 2⁻⁸..2²²,
-//!    order-preserving), two per word. A fixed-point u16 was tried first: its rounding
+//!    contrast c smoothed by σ peaks at 8c / (σ√(2π))) and are stored as f32 whose low
+//!    12 mantissa bits are replaced by the interpolation weight of step 4 (relative
+//!    error < 0.05%, order-preserving). A fixed-point u16 was tried first: its rounding
 //!    made ties in the suppression step and cost 2–5% agreement with skimage on dim
 //!    frames.
 //! 3. **Thresholds.** Absolute (`low`, `high`, in those units, as skimage takes them for
@@ -24,7 +24,10 @@
 //!    70% of the pixels + 1) / 64 · max, low = 0.4 · high.
 //! 4. **Non-maximum suppression** (skimage's bilinear rule): a pixel inside the 1-pixel
 //!    border with m ≥ low is kept when m is at least the magnitude interpolated between
-//!    the two pixels the gradient points to, on both sides.
+//!    the two pixels the gradient points to, on both sides. The interpolation test does
+//!    not depend on the thresholds, so it runs inside the gradient pass, one row behind
+//!    it (branch-free, the neighbours chosen by masks, so it vectorises); the
+//!    thresholds then only sort the local maxima into weak and strong.
 //! 5. **Hysteresis**: kept pixels with m ≥ high seed an explicit stack; every kept pixel
 //!    8-connected to a seed becomes an edge. Each pixel is pushed at most once, so the
 //!    stack (in the word scratch, capacity w·h) can never overflow: exact, no recursion,
@@ -34,13 +37,14 @@
 //! direction modulo 180° in 64 bins of 2.8125° (bin 0 = gradient along ±x, bin 32 =
 //! along ±y). The Hough stage votes only near that direction.
 //!
-//! **Memory.** `words` holds the smoothed image (w·h f32), a row buffer and then the
-//! magnitudes (w·h u16, two per word); afterwards the stack reuses the first w·h words.
-//! See [`scratch_words`].
+//! **Memory.** `words` holds the smoothed image (w·h f32), replaced row by row by the
+//! magnitudes (f32 with the weight bits), then reused by the stack; row buffers and two
+//! small histograms follow. See [`scratch_words`].
 //!
-//! **Cost.** For σ = 3 at 340x185: 2·13 multiply-adds per pixel for the blur, ~12
-//! operations per pixel for the gradient, then NMS and hysteresis only on pixels above
-//! `low`. Work is bounded by the frame size whatever it holds.
+//! **Cost.** For σ = 3 at 340x185 (x86-64, SSE2, `valgrind --tool=callgrind`, see
+//! `docs/detector.md`): smoothing 77 instructions per pixel (2·13 multiply-adds), the
+//! gradient with the suppression and the threshold histogram about 78, the threshold
+//! select 8, the hysteresis about 17. Work is bounded by the frame size whatever it holds.
 //!
 //! **Accuracy.** Agrees with `skimage.feature.canny(sigma=3, low, high)` on real frames
 //! (fixtures in `fixtures/canny/`, checked by `tests/tests/canny_fixture.rs`): ≥ 97% of
@@ -174,7 +178,7 @@ pub const fn scratch_words(w: usize, h: usize) -> usize {
     let half = n.div_ceil(2);
     let ring = (R_MAX + 1) * w;
     let row = w + 2 * R_MAX;
-    let grad = 4 * w + 512;
+    let grad = 5 * w + 512;
     let b = if ring > row { ring } else { row };
     let b = if grad > b { grad } else { b };
     n + if b > half { b } else { half }
@@ -394,9 +398,12 @@ fn direction_table() -> [u8; 256] {
     t
 }
 
-/// Step 2: Sobel magnitudes (f32 bits, the interpolation weight in the low 12 bits)
-/// replace the smoothed image in `a`, row by row; `b` keeps the two original rows the
-/// next row needs and the row's gx, gy (4·w words). Sector bytes go to `sec`. Fills the
+/// Steps 2 and 4: Sobel magnitudes (f32 bits, the interpolation weight in the low 12
+/// bits) replace the smoothed image in `a`, row by row, and each inner row is
+/// suppressed (see [`nms_row`]) as soon as the row below has its magnitudes; `b` keeps
+/// the two original rows the next row needs, the row's gx, gy and the suppression's
+/// row (5·w words). `sec` ends with [`WEAK`] | direction on the local maxima, 0
+/// elsewhere. Fills the
 /// histogram of f32 exponents when `hist` is given; returns the largest magnitude.
 #[inline(never)]
 fn gradient(
@@ -408,10 +415,24 @@ fn gradient(
     mut hist: Option<&mut [u32]>,
 ) -> f32 {
     let mut max_bits = 0u32;
+    let dirs = direction_table();
     let (ring, rest) = b.split_at_mut((2 * w).min(b.len()));
     let (gxb, rest) = rest.split_at_mut(w.min(rest.len()));
-    let gyb = rest.get_mut(..w).unwrap_or(&mut []);
+    let (gyb, rest) = rest.split_at_mut(w.min(rest.len()));
+    let keep = rest.get_mut(..w).unwrap_or(&mut []);
     for y in 0..h {
+        // non-maximum suppression of row y − 2 (rows y − 3 ..= y − 1 hold magnitudes)
+        if y >= 3 {
+            let m: &[u32] = a;
+            let (u, c, d) = (
+                win(m, (y - 3) * w, w),
+                win(m, (y - 2) * w, w),
+                win(m, (y - 1) * w, w),
+            );
+            if let Some(s) = sec.get_mut((y - 2) * w..(y - 1) * w) {
+                nms_row(u, c, d, s, keep, &dirs);
+            }
+        }
         let (_, tail) = a.split_at_mut(y * w);
         let (row, below) = tail.split_at_mut(w.min(tail.len()));
         // the original row y into slot y % 2 (row y − 1 is in the other slot)
@@ -485,7 +506,85 @@ fn gradient(
             }
         }
     }
+    // the last inner row, then the border rows (never edges)
+    if h >= 3 {
+        let m: &[u32] = a;
+        let (u, c, d) = (
+            win(m, (h - 3) * w, w),
+            win(m, (h - 2) * w, w),
+            win(m, (h - 1) * w, w),
+        );
+        if let Some(s) = sec.get_mut((h - 2) * w..(h - 1) * w) {
+            nms_row(u, c, d, s, keep, &dirs);
+        }
+    }
+    for y in [0, h - 1] {
+        if let Some(s) = sec.get_mut(y * w..y * w + w) {
+            s.iter_mut().for_each(|e| *e = 0);
+        }
+    }
     f(max_bits)
+}
+
+/// Non-maximum suppression of one inner row (skimage's bilinear rule), before the
+/// thresholds are known: `u`, `c`, `d` are the stored words (magnitude | weight) of rows
+/// y − 1, y, y + 1 and `sec` row y's sector bytes, replaced by [`WEAK`] | direction
+/// where the magnitude is positive and at least the magnitude interpolated between the
+/// two pixels the gradient points to, on both sides, and 0 elsewhere (the border
+/// columns too). Branch-free over the row (the neighbours are chosen by masks, so it
+/// vectorises); `keep` is a row of scratch words.
+#[inline]
+fn nms_row(u: &[u32], c: &[u32], d: &[u32], sec: &mut [u8], keep: &mut [u32], dirs: &[u8; 256]) {
+    let w = sec.len();
+    if w < 3 || u.len() < w || c.len() < w || d.len() < w || keep.len() < w {
+        sec.iter_mut().for_each(|e| *e = 0);
+        return;
+    }
+    let n = w - 2;
+    let (ul, uc, ur) = (win(u, 0, n), win(u, 1, n), win(u, 2, n));
+    let (cl, cc, cr) = (win(c, 0, n), win(c, 1, n), win(c, 2, n));
+    let (dl, dc, dr) = (win(d, 0, n), win(d, 1, n), win(d, 2, n));
+    let s_in = sec.get(1..w - 1).unwrap_or(&[]);
+    let k_out = keep.get_mut(1..w - 1).unwrap_or(&mut []);
+    let sel = |m: bool, a: u32, b: u32| -> u32 {
+        let mask = (m as u32).wrapping_neg();
+        (a & mask) | (b & !mask)
+    };
+    let up = ul.iter().zip(uc).zip(ur);
+    let mid = cl.iter().zip(cc).zip(cr);
+    let down = dl.iter().zip(dc).zip(dr);
+    for ((k, &s), ((((&ul, &uc), &ur), ((&cl, &cc), &cr)), ((&dl, &dc), &dr))) in
+        k_out.iter_mut().zip(s_in).zip(up.zip(mid).zip(down))
+    {
+        let same = s & 0x80 != 0;
+        let major_y = s & 0x40 != 0;
+        // neighbours on the + and − side (the offsets o1, o2 of the sector, see `canny`)
+        let n1p = sel(major_y, dc, cr);
+        let n1m = sel(major_y, uc, cl);
+        let n2p = sel(same, dr, sel(major_y, dl, ur));
+        let n2m = sel(same, ul, sel(major_y, ur, dl));
+        let m = mag_of(cc);
+        let wgt = (cc & WMASK) as f32 * (1.0 / WMAX);
+        let c_plus = mag_of(n2p) * wgt + mag_of(n1p) * (1.0 - wgt);
+        let c_minus = mag_of(n2m) * wgt + mag_of(n1m) * (1.0 - wgt);
+        *k = ((m > 0.0) & !(c_plus > m) & !(c_minus > m)) as u32;
+    }
+    let first = sec.first_mut();
+    if let Some(e) = first {
+        *e = 0;
+    }
+    if let Some(e) = sec.last_mut() {
+        *e = 0;
+    }
+    if let Some(inner) = sec.get_mut(1..w - 1) {
+        for (e, &k) in inner.iter_mut().zip(keep.get(1..w - 1).unwrap_or(&[])) {
+            *e = if k != 0 {
+                WEAK | dirs.get(*e as usize).copied().unwrap_or(0)
+            } else {
+                0
+            };
+        }
+    }
 }
 
 /// MATLAB's automatic thresholds from the magnitudes in `mags`: the 64-bin histogram
@@ -563,36 +662,47 @@ fn fast_atan_unit(t: f32) -> f32 {
 fn hysteresis(edges: &mut [u8], w: usize, stack: &mut [u32]) -> u32 {
     let n = edges.len();
     let mut stack_len = 0usize;
-    for i in 0..n {
-        if edges.get(i).is_none_or(|&e| e & STATE_MASK != STRONG) {
+    // 8 pixels at a time: a group where no byte has bit 7 (STRONG, or already an edge)
+    // holds no seed
+    for base in (0..n).step_by(8) {
+        let group = edges
+            .get(base..base + 8)
+            .and_then(|c| <[u8; 8]>::try_from(c).ok())
+            .map_or(u64::MAX, u64::from_le_bytes);
+        if group & 0x8080_8080_8080_8080 == 0 {
             continue;
         }
-        if let (Some(e), Some(s)) = (edges.get_mut(i), stack.get_mut(stack_len)) {
-            *e |= EDGE;
-            *s = i as u32;
-            stack_len += 1;
-        }
-        while stack_len > 0 {
-            stack_len -= 1;
-            let p = stack.get(stack_len).copied().unwrap_or(0) as usize;
-            for q in [
-                p.wrapping_sub(w + 1),
-                p.wrapping_sub(w),
-                p.wrapping_sub(w - 1),
-                p.wrapping_sub(1),
-                p + 1,
-                p + w - 1,
-                p + w,
-                p + w + 1,
-            ] {
-                let Some(e) = edges.get_mut(q) else { continue };
-                let st = *e & STATE_MASK;
-                if st == WEAK || st == STRONG {
-                    *e |= EDGE;
-                    // every pixel is pushed at most once, so stack_len < n ≤ stack.len()
-                    if let Some(s) = stack.get_mut(stack_len) {
-                        *s = q as u32;
-                        stack_len += 1;
+        for i in base..(base + 8).min(n) {
+            if edges.get(i).is_none_or(|&e| e & STATE_MASK != STRONG) {
+                continue;
+            }
+            if let (Some(e), Some(s)) = (edges.get_mut(i), stack.get_mut(stack_len)) {
+                *e |= EDGE;
+                *s = i as u32;
+                stack_len += 1;
+            }
+            while stack_len > 0 {
+                stack_len -= 1;
+                let p = stack.get(stack_len).copied().unwrap_or(0) as usize;
+                for q in [
+                    p.wrapping_sub(w + 1),
+                    p.wrapping_sub(w),
+                    p.wrapping_sub(w - 1),
+                    p.wrapping_sub(1),
+                    p + 1,
+                    p + w - 1,
+                    p + w,
+                    p + w + 1,
+                ] {
+                    let Some(e) = edges.get_mut(q) else { continue };
+                    let st = *e & STATE_MASK;
+                    if st == WEAK || st == STRONG {
+                        *e |= EDGE;
+                        // every pixel is pushed at most once, so stack_len < n ≤ stack.len()
+                        if let Some(s) = stack.get_mut(stack_len) {
+                            *s = q as u32;
+                            stack_len += 1;
+                        }
                     }
                 }
             }
@@ -666,8 +776,8 @@ pub fn canny(
     // 1. smooth
     smooth(img, w, h, sigma, a, b);
     // 2. gradient magnitudes (f32, in place of the smoothed image) and sector bytes
-    // region b: ring and gx, gy rows (4·w words), then the two 256-bin histograms
-    let (b, hists) = b.split_at_mut((4 * w).min(b.len()));
+    // region b: ring, gx, gy and NMS rows (5·w words), then the two 256-bin histograms
+    let (b, hists) = b.split_at_mut((5 * w).min(b.len()));
     let (hist, h2) = hists.split_at_mut(256.min(hists.len()));
     let h2 = h2.get_mut(..256).unwrap_or(&mut []);
     hist.iter_mut().for_each(|c| *c = 0);
@@ -680,53 +790,13 @@ pub fn canny(
     } else {
         (params.low, params.high)
     };
-    // 4. non-maximum suppression: sector bytes → WEAK / STRONG | direction, or 0
-    let dirs = direction_table();
-    // neighbour offsets (p1, p2) on the + side per sector (bits 7, 6), as skimage picks
-    // them, (dy, dx): opposite signs & |gx| > |gy|: (0, 1), (−1, 1); opposite & |gy| ≥
-    // |gx|: (1, 0), (1, −1); same & |gx| > |gy|: (0, 1), (1, 1); same & |gy| ≥ |gx|:
-    // (1, 0), (1, 1). As wrapping index offsets: the − side is i − o.
-    let offs: [(usize, usize); 4] = [
-        (1, 1usize.wrapping_sub(w)),
-        (w, w - 1),
-        (1, w + 1),
-        (w, w + 1),
-    ];
-    let m_at = |i: usize| mags.get(i).map_or(0.0, |&v| mag_of(v));
-    for y in 0..h {
-        let Some(row) = edges.get_mut(y * w..y * w + w) else {
-            continue;
-        };
-        if y == 0 || y == h - 1 {
-            row.iter_mut().for_each(|e| *e = 0);
-            continue;
-        }
-        for (x, e) in row.iter_mut().enumerate() {
-            let sec = *e;
-            *e = 0;
-            if x == 0 || x == w - 1 {
-                continue;
-            }
-            let i = y * w + x;
-            let v = mags.get(i).copied().unwrap_or(0);
-            let m = mag_of(v);
-            if m.is_nan() || m < low || m <= 0.0 {
-                continue;
-            }
-            let wgt = (v & WMASK) as f32 * (1.0 / WMAX);
-            let (o1, o2) = offs.get((sec >> 6) as usize).copied().unwrap_or((0, 0));
-            // x ∈ [1, w − 1) and y ∈ [1, h − 1): i ± w ± 1 stays inside
-            let c_plus = m_at(i.wrapping_add(o2)) * wgt + m_at(i.wrapping_add(o1)) * (1.0 - wgt);
-            if c_plus > m {
-                continue;
-            }
-            let c_minus = m_at(i.wrapping_sub(o2)) * wgt + m_at(i.wrapping_sub(o1)) * (1.0 - wgt);
-            if c_minus > m {
-                continue;
-            }
-            let d = dirs.get(sec as usize).copied().unwrap_or(0);
-            *e = if m >= high { STRONG | d } else { WEAK | d };
-        }
+    // 4. the local maxima (non-maximum suppression ran with the gradient, row by row)
+    // above `low` are kept, STRONG from `high`; branch-free, so it vectorises
+    for (e, &v) in edges.iter_mut().zip(mags.iter()) {
+        let m = mag_of(v);
+        let keep = (*e != 0) & !(m < low);
+        let state = if m >= high { STRONG } else { WEAK };
+        *e = if keep { (*e & 0x3F) | state } else { 0 };
     }
     // 5. hysteresis: the stack reuses the magnitudes' words (no longer needed)
     let count = hysteresis(edges, w, a);
@@ -986,6 +1056,67 @@ mod tests {
             canny(&img, W, H, &p, &mut words, &mut edges),
             Err(CannyError::BadSigma { .. })
         ));
+    }
+
+    #[test]
+    fn row_suppression_matches_the_per_pixel_rule() {
+        // random magnitudes (with weights) and sectors, ties included: the branch-free
+        // row kernel against skimage's rule written per pixel with index offsets
+        const WW: usize = 37;
+        let dirs = direction_table();
+        let mut s = 12345u32;
+        let mut rnd = || {
+            s = s.wrapping_mul(1103515245).wrapping_add(12345);
+            s >> 8
+        };
+        for _ in 0..200 {
+            let mut m = [0u32; 3 * WW];
+            for v in m.iter_mut() {
+                // few distinct magnitudes so ties occur; zero sometimes
+                let mag = (rnd() % 6) as f32 * 0.75;
+                *v = (mag.to_bits() & !WMASK) | (rnd() & WMASK);
+            }
+            let mut sec = [0u8; WW];
+            for b in sec.iter_mut() {
+                *b = rnd() as u8;
+            }
+            let mut got = sec;
+            let mut keep = [0u32; WW];
+            nms_row(
+                &m[..WW],
+                &m[WW..2 * WW],
+                &m[2 * WW..],
+                &mut got,
+                &mut keep,
+                &dirs,
+            );
+            let offs: [(usize, usize); 4] = [
+                (1, 1usize.wrapping_sub(WW)),
+                (WW, WW - 1),
+                (1, WW + 1),
+                (WW, WW + 1),
+            ];
+            let at = |i: usize| mag_of(m[i]);
+            for x in 0..WW {
+                let want = if x == 0 || x == WW - 1 {
+                    0
+                } else {
+                    let i = WW + x;
+                    let v = m[i];
+                    let mm = mag_of(v);
+                    let wgt = (v & WMASK) as f32 * (1.0 / WMAX);
+                    let (o1, o2) = offs[(sec[x] >> 6) as usize];
+                    let cp = at(i.wrapping_add(o2)) * wgt + at(i + o1) * (1.0 - wgt);
+                    let cm = at(i.wrapping_sub(o2)) * wgt + at(i - o1) * (1.0 - wgt);
+                    if mm > 0.0 && cp <= mm && cm <= mm {
+                        WEAK | dirs[sec[x] as usize]
+                    } else {
+                        0
+                    }
+                };
+                assert_eq!(got[x], want, "x {x} sector {:#x}", sec[x]);
+            }
+        }
     }
 
     #[test]

@@ -362,16 +362,24 @@ pub fn segments(
         let Some(row) = edges.get(y * w..y * w + w) else {
             continue;
         };
-        for (x, &e) in row.iter().enumerate() {
-            if e & 0xC0 != EDGE {
+        // 8 pixels at a time: a group where no byte has bit 7 holds no edge pixel
+        for (gi, group) in row.chunks(8).enumerate() {
+            let bits = <[u8; 8]>::try_from(group).map_or(u64::MAX, u64::from_le_bytes);
+            if bits & 0x8080_8080_8080_8080 == 0 {
                 continue;
             }
-            let (s, cnt) = g.window(canny::direction(e));
-            // the window wraps at 180°: θ bins s.. then 0..
-            let first = cnt.min(g.n_theta - s);
-            g.vote(acc, s, first, x, y);
-            g.vote(acc, 0, cnt - first, x, y);
-            c.votes = c.votes.saturating_add(cnt as u32);
+            for (k, &e) in group.iter().enumerate() {
+                if e & 0xC0 != EDGE {
+                    continue;
+                }
+                let x = gi * 8 + k;
+                let (s, cnt) = g.window(canny::direction(e));
+                // the window wraps at 180°: θ bins s.. then 0..
+                let first = cnt.min(g.n_theta - s);
+                g.vote(acc, s, first, x, y);
+                g.vote(acc, 0, cnt - first, x, y);
+                c.votes = c.votes.saturating_add(cnt as u32);
+            }
         }
     }
     // 2. peaks

@@ -158,6 +158,70 @@ fn naive_blur(img: &[u8], sigma: f32, out: &mut [f32]) {
     }
 }
 
+/// FNV-1a over bytes.
+fn fnv(h: u64, bytes: &[u8]) -> u64 {
+    bytes
+        .iter()
+        .fold(h, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+}
+
+/// Digests of the Canny output (default and absolute thresholds, σ 3 and 2) and of the
+/// detections for each frame, plus uniform noise and an 8 px checkerboard.
+fn print_digests(
+    frames: &[&Vec<u8>],
+    params: &DetectParams,
+    words: &mut [u32],
+    bytes: &mut [u8],
+    out: &mut Detections,
+) {
+    let mut s = 77u64;
+    let noise: Vec<u8> = (0..PIX)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 24) as u8
+        })
+        .collect();
+    let checker: Vec<u8> = (0..PIX)
+        .map(|i| {
+            if ((i % W) / 8 + (i / W) / 8) % 2 == 0 {
+                255
+            } else {
+                0
+            }
+        })
+        .collect();
+    let mut all: Vec<&Vec<u8>> = frames.to_vec();
+    all.push(&noise);
+    all.push(&checker);
+    let cps = [
+        params.canny,
+        canny::CannyParams::absolute(3.0, 0.5, 1.2),
+        canny::CannyParams::absolute(2.0, 2.0, 5.0),
+    ];
+    for (k, f) in all.iter().enumerate() {
+        let mut h = 0xcbf2_9ce4_8422_2325u64;
+        for cp in &cps {
+            let st = canny::canny(f, W, H, cp, words, bytes).unwrap();
+            h = fnv(h, bytes);
+            h = fnv(h, &st.low.to_bits().to_le_bytes());
+            h = fnv(h, &st.high.to_bits().to_le_bytes());
+            h = fnv(h, &st.max_magnitude.to_bits().to_le_bytes());
+            h = fnv(h, &st.edge_pixels.to_le_bytes());
+        }
+        let c = detect::detect(ImageView::new(f, W, H).unwrap(), params, words, bytes, out);
+        h = fnv(h, format!("{c:?}").as_bytes());
+        for d in out.iter() {
+            let l = d.line;
+            for v in [l.x1, l.y1, l.x2, l.y2, d.strength] {
+                h = fnv(h, &v.to_bits().to_le_bytes());
+            }
+        }
+        println!("digest frame {k}: {h:016x} ({} detections)", out.len());
+    }
+}
+
 /// Median wall time of `f` over `n` runs (after 20 warm-up runs), in µs.
 fn median_us(n: usize, mut f: impl FnMut()) -> f64 {
     for _ in 0..20 {
@@ -199,6 +263,14 @@ fn main() {
             c.candidates,
             out.len()
         );
+    }
+
+    // `DETECT_DIGEST=1`: print a digest of the Canny maps, thresholds and detections of
+    // the frames above and two worst cases, then exit (an optimisation that must not change
+    // the output compares these before and after)
+    if std::env::var_os("DETECT_DIGEST").is_some() {
+        print_digests(&[&snow, &lines], &params, &mut words, &mut bytes, &mut out);
+        return;
     }
 
     // `DETECT_CALLS=N`: run the whole detector N times on the structured frame and exit
