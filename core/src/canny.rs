@@ -567,7 +567,10 @@ fn nms_row(u: &[u32], c: &[u32], d: &[u32], sec: &mut [u8], keep: &mut [u32], di
         let wgt = (cc & WMASK) as f32 * (1.0 / WMAX);
         let c_plus = mag_of(n2p) * wgt + mag_of(n1p) * (1.0 - wgt);
         let c_minus = mag_of(n2m) * wgt + mag_of(n1m) * (1.0 - wgt);
-        *k = ((m > 0.0) & !(c_plus > m) & !(c_minus > m)) as u32;
+        // the per-pixel rule's tests exactly ("skip when c > m"), NaN included
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
+        let kept = (m > 0.0) & !(c_plus > m) & !(c_minus > m);
+        *k = kept as u32;
     }
     let first = sec.first_mut();
     if let Some(e) = first {
@@ -794,6 +797,8 @@ pub fn canny(
     // above `low` are kept, STRONG from `high`; branch-free, so it vectorises
     for (e, &v) in edges.iter_mut().zip(mags.iter()) {
         let m = mag_of(v);
+        // "skip when m < low", as the per-pixel rule: a NaN `low` keeps every maximum
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         let keep = (*e != 0) & !(m < low);
         let state = if m >= high { STRONG } else { WEAK };
         *e = if keep { (*e & 0x3F) | state } else { 0 };
