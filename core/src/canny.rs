@@ -257,7 +257,21 @@ fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u3
             for (a, &c) in acc.iter_mut().zip(centre) {
                 *a = k[0] * f(c);
             }
-            for (d, &kd) in k.iter().enumerate().take(r + 1).skip(1) {
+            // taps 4 at a time (the same additions in the same order as one at a time)
+            let mut d = 1;
+            while d + 3 <= r {
+                let lo = |j: usize| win(pad, r + x0 - d - j, m);
+                let hi = |j: usize| win(pad, r + x0 + d + j, m);
+                let kd = k.get(d..d + 4).unwrap_or(&[0.0; 4]);
+                taps4(
+                    acc,
+                    kd,
+                    [lo(0), lo(1), lo(2), lo(3)],
+                    [hi(0), hi(1), hi(2), hi(3)],
+                );
+                d += 4;
+            }
+            for (d, &kd) in k.iter().enumerate().take(r + 1).skip(d) {
                 let lo = pad.get(r + x0 - d..r + x0 - d + m).unwrap_or(&[]);
                 let hi = pad.get(r + x0 + d..r + x0 + d + m).unwrap_or(&[]);
                 for ((a, &l), &h) in acc.iter_mut().zip(lo).zip(hi) {
@@ -307,7 +321,26 @@ fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u3
             for (a, &c) in acc.iter_mut().zip(centre) {
                 *a = k[0] * f(c);
             }
-            for (d, &kd) in k.iter().enumerate().take(r + 1).skip(1) {
+            // rows with every tap inside the frame: taps 4 at a time
+            let mut d0 = 1;
+            if y >= r && y + r < h {
+                while d0 + 3 <= r {
+                    let up = |j: usize| {
+                        let u = up_at.get(d0 + j).copied().unwrap_or(usize::MAX);
+                        win(ring, u.wrapping_add(x0), m)
+                    };
+                    let dn = |j: usize| win(below, (d0 + j - 1) * w + x0, m);
+                    let kd = k.get(d0..d0 + 4).unwrap_or(&[0.0; 4]);
+                    taps4(
+                        acc,
+                        kd,
+                        [up(0), up(1), up(2), up(3)],
+                        [dn(0), dn(1), dn(2), dn(3)],
+                    );
+                    d0 += 4;
+                }
+            }
+            for (d, &kd) in k.iter().enumerate().take(r + 1).skip(d0) {
                 let up = up_at
                     .get(d)
                     .filter(|&&u| u != usize::MAX)
@@ -336,6 +369,34 @@ fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u3
                 *o = (v * scale).to_bits();
             }
         }
+    }
+}
+
+/// Four taps of a symmetric pass: `acc[i] += k[j]·(lo[j][i] + hi[j][i])` for j = 0..4 in
+/// that order (so the sums are the same as four passes of one tap). All slices must
+/// hold `acc.len()` values (a shorter one leaves `acc` unchanged).
+#[inline(always)]
+fn taps4(acc: &mut [f32], k: &[f32], lo: [&[u32]; 4], hi: [&[u32]; 4]) {
+    let m = acc.len();
+    let ok = lo.iter().chain(hi.iter()).all(|s| s.len() >= m);
+    let [k0, k1, k2, k3] = <[f32; 4]>::try_from(k).unwrap_or([0.0; 4]);
+    if !ok {
+        return;
+    }
+    let [l0, l1, l2, l3] = lo;
+    let [h0, h1, h2, h3] = hi;
+    let p0 = l0.iter().zip(h0);
+    let p1 = l1.iter().zip(h1);
+    let p2 = l2.iter().zip(h2);
+    let p3 = l3.iter().zip(h3);
+    for (a, ((((&l0, &h0), (&l1, &h1)), (&l2, &h2)), (&l3, &h3))) in
+        acc.iter_mut().zip(p0.zip(p1).zip(p2).zip(p3))
+    {
+        *a = *a
+            + k0 * (f(l0) + f(h0))
+            + k1 * (f(l1) + f(h1))
+            + k2 * (f(l2) + f(h2))
+            + k3 * (f(l3) + f(h3));
     }
 }
 

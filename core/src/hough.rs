@@ -292,12 +292,14 @@ impl<'a> Geom<'a> {
         let xc2 = 2 * x as i32 - self.w1;
         let yc2 = 2 * y as i32 - self.h1;
         let top = self.n_rho - 1;
-        let rows = acc.chunks_exact_mut(self.n_rho).skip(from).take(count);
-        for (row, e) in rows.zip(self.tab.chunks_exact(4).skip(from)) {
+        let tab = self.tab.get(4 * from..4 * (from + count)).unwrap_or(&[]);
+        let mut base = from * self.n_rho;
+        for e in tab.chunks_exact(4) {
             let v = (xc2 * e[0] as i32 + yc2 * e[1] as i32 + self.off) >> 16;
-            if let Some(a) = row.get_mut((v.max(0) as usize).min(top)) {
+            if let Some(a) = acc.get_mut(base + (v.max(0) as usize).min(top)) {
                 *a += 1;
             }
+            base += self.n_rho;
         }
     }
 
@@ -618,14 +620,17 @@ impl Band<'_> {
     /// coordinate `s`, with [`SLACK`] px of slack each side (membership is decided
     /// exactly by `member`; the slack only has to cover the difference between the
     /// float band edges and the fixed-point ρ bins, under 0.02 px).
+    #[inline]
     fn cross_range(&self, s: usize) -> (usize, usize) {
         let s = s as f32;
         let a = self.a0 + s * self.da;
         let b = self.b0 + s * self.da;
         let (a, b) = if a <= b { (a, b) } else { (b, a) };
-        // clamped to ≥ 0 first, so the casts floor
-        let from = math::clamp(a - self.slack, 0.0, self.minor_max) as usize;
-        let to = math::clamp(b + self.slack, 0.0, self.minor_max) as usize;
+        // clamp(v, 0, minor_max) floored: the saturating cast takes negative values and
+        // NaN to 0 and floors the rest, then the top is clamped in integers
+        let top = self.minor_max as usize;
+        let from = ((a - self.slack) as usize).min(top);
+        let to = ((b + self.slack) as usize).min(top);
         (from, to)
     }
 
@@ -642,11 +647,17 @@ impl Band<'_> {
         // distance along the line per major-axis step (≤ √2)
         let per = 1.0 / math::abs(if along_x { self.st } else { self.ct }).max(0.5);
         let mut run = Run::default();
+        // pixel index = s·ds + m·dm
+        let (ds, dm) = if along_x { (1, self.w) } else { (self.w, 1) };
         for s in 0..major {
             let (from, to) = self.cross_range(s);
-            for m in from..=to {
+            for m in from..to + 1 {
+                let e = edges.get(s * ds + m * dm).copied().unwrap_or(0);
+                // most band pixels are not edges: test that before anything else
+                if e & 0xC0 != EDGE {
+                    continue;
+                }
                 let (x, y) = if along_x { (s, m) } else { (m, s) };
-                let e = edges.get(y * self.w + x).copied().unwrap_or(0);
                 if !self.member(e, x, y) {
                     continue;
                 }
@@ -686,10 +697,11 @@ impl Band<'_> {
             return;
         }
         // mark the run's members used
+        let along_x = self.along_x();
         for s in run.s0..=run.s1 {
             let (from, to) = self.cross_range(s);
-            for m in from..=to {
-                let (x, y) = if self.along_x() { (s, m) } else { (m, s) };
+            for m in from..to + 1 {
+                let (x, y) = if along_x { (s, m) } else { (m, s) };
                 let i = y * self.w + x;
                 let e = edges.get(i).copied().unwrap_or(0);
                 if self.member(e, x, y) {
