@@ -42,9 +42,10 @@
 //! small histograms follow. See [`scratch_words`].
 //!
 //! **Cost.** For σ = 3 at 340x185 (x86-64, SSE2, `valgrind --tool=callgrind`, see
-//! `docs/detector.md`): smoothing 77 instructions per pixel (2·13 multiply-adds), the
-//! gradient with the suppression and the threshold histogram about 78, the threshold
-//! select 8, the hysteresis about 17. Work is bounded by the frame size whatever it holds.
+//! `docs/detector.md`): smoothing 71 instructions per pixel (2·13 multiply-adds, four
+//! taps per pass over a 64-column chunk), the gradient with the suppression and the
+//! threshold histogram 78, the threshold select 8, the hysteresis 17. Work is bounded
+//! by the frame size whatever it holds.
 //!
 //! **Accuracy.** Agrees with `skimage.feature.canny(sigma=3, low, high)` on real frames
 //! (fixtures in `fixtures/canny/`, checked by `tests/tests/canny_fixture.rs`): ≥ 97% of
