@@ -11,7 +11,7 @@
 //! |---|---|---|
 //! | calm | 2 bars, light snow, slow drift | ordinary tracking |
 //! | snowstorm | 2 bars, heavy snow | many false candidates |
-//! | lattice | 24 short bars (48 edges) | the tracker pool fills (`pool_full`) |
+//! | lattice | 24 short bars (48 edges) | the tracker pool fills (`pool_full`, `replaced`) |
 //! | empty | no bars, light snow | the pool empties |
 //! | fast camera | 3 bars moving 3–6 px/frame and rotating | motion estimation, tracks exiting |
 //! | low contrast | faint bars, more noise | weak edges near `gamma_detect` |
@@ -32,8 +32,9 @@
 //! - RSS at the end at most [`RSS_SLACK_KIB`] above RSS after the warm-up;
 //! - CPU time per frame not drifting: the median over the last tenth of the windows within
 //!   ±[`DRIFT_LIMIT`] of the median over the first tenth after the warm-up;
-//! - the pool filled (a `pool_full` refusal) and later emptied (a frame with no track) at
-//!   least once per window on average — checked only with at least two windows.
+//! - the pool filled (a `pool_full` refusal or a `replaced` tracker) and later emptied
+//!   (a frame with no track) at least once per window on average — checked only with at
+//!   least two windows.
 //!
 //! The loop allocates nothing per frame (buffers and the window table are reserved
 //! up front), so RSS can only grow if the core or the renderer leaked.
@@ -129,8 +130,11 @@ pub struct WindowStats {
     pub tracks_mean: f64,
     /// Most tracks on one frame.
     pub tracks_max: usize,
-    /// Frames on which a detection found the pool full.
+    /// Frames on which a detection found the pool full (dropped, or replacing a
+    /// weaker tracker).
     pub pool_full_frames: u64,
+    /// Trackers replaced by a stronger detection on a full pool.
+    pub replaced: u64,
     /// Frames with no track.
     pub empty_frames: u64,
     /// Times the pool went from full to empty.
@@ -176,11 +180,11 @@ pub struct SoakReport {
     pub fill_empty_cycles: u64,
     /// Whole run wall time (s).
     pub seconds: f64,
-    /// The detector's scale-dependent settings the soak ran with (see [`soak_params`]).
+    /// The scale-dependent settings the soak ran with (see [`soak_params`]).
     pub floors: Floors,
 }
 
-/// The detector's scale-dependent settings of a soak.
+/// The scale-dependent settings of a soak (detector floors and pool size).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Floors {
     /// Canny σ (px).
@@ -191,6 +195,8 @@ pub struct Floors {
     pub min_length: f32,
     /// Largest gap bridged inside a segment (px).
     pub fill_gap: f32,
+    /// Trackers the pool may hold (`track.pool_size`).
+    pub pool_size: u32,
 }
 
 /// The pipeline's parameters for a soak at `w`x`h` seeded with `seed`: the defaults,
@@ -202,8 +208,11 @@ pub struct Floors {
 /// the diagonal, as at 340x185) are never detected, so the tracker pool would never
 /// fill. A smaller frame is treated as the same optics downscaled, as one would
 /// configure it for a `--downscale`d video: σ, the vote and length floors and the gap
-/// scale with the diagonal, down to σ = 1.5 px, 6 votes, 6 px and 4 px. Every frame size
-/// runs the same code; only these four values change.
+/// scale with the diagonal, down to σ = 1.5 px, 6 votes, 6 px and 4 px. So does the
+/// tracker pool's runtime size (`track.pool_size`, at least 8): a frame a fifth as wide
+/// holds a fifth as many distinguishable edges, and a 48-tracker pool could never fill
+/// at 64x48. Every frame size runs the same code (the pool's full-pool and replacement
+/// paths included); only these five values change.
 pub fn soak_params(w: usize, h: usize, seed: u64) -> snowline_core::Params {
     let mut p = snowline_core::Params {
         seed,
@@ -217,6 +226,8 @@ pub fn soak_params(w: usize, h: usize, seed: u64) -> snowline_core::Params {
         p.detect.hough.min_votes = ((d.hough.min_votes as f32 * s).round() as u32).max(6);
         p.detect.hough.min_length = (d.hough.min_length * s).max(6.0);
         p.detect.hough.fill_gap = (d.hough.fill_gap * s).max(4.0);
+        let m = snowline_core::Params::DEFAULT.track.pool_size;
+        p.track.pool_size = ((m as f32 * s).round() as u32).clamp(8, m);
     }
     p
 }
@@ -228,6 +239,7 @@ impl Floors {
             min_votes: p.detect.hough.min_votes,
             min_length: p.detect.hough.min_length,
             fill_gap: p.detect.hough.fill_gap,
+            pool_size: p.track.pool_size,
         }
     }
 }
@@ -618,7 +630,8 @@ fn soak_on<const W: usize, const H: usize, const PIX: usize, const T: usize, con
                         let n = out.tracks.len();
                         tracks_sum += n as u64;
                         st.tracks_max = st.tracks_max.max(n);
-                        if out.counters.track.pool_full > 0 {
+                        st.replaced += out.counters.track.replaced as u64;
+                        if out.counters.track.pool_full > 0 || out.counters.track.replaced > 0 {
                             st.pool_full_frames += 1;
                             seen_full = true;
                         }
@@ -750,9 +763,9 @@ pub fn main(args: SoakArgs) -> CliResult {
     let mut progress = |s: &WindowStats| {
         if !quiet {
             eprintln!(
-                "window {:>4}: {:>6} frames  median {:.3} ms  p99 {:.3} ms  max {:.2} ms  cpu {:.3} ms/frame  RSS {} KiB  tracks {:.1} (max {})  pool-full frames {}  full→empty {}  violations {}  errors {}",
+                "window {:>4}: {:>6} frames  median {:.3} ms  p99 {:.3} ms  max {:.2} ms  cpu {:.3} ms/frame  RSS {} KiB  tracks {:.1} (max {})  pool-full frames {}  replaced {}  full→empty {}  violations {}  errors {}",
                 s.index, s.frames, s.median_ms, s.p99_ms, s.max_ms, s.cpu_ms, s.rss_kib,
-                s.tracks_mean, s.tracks_max, s.pool_full_frames, s.fill_empty_cycles,
+                s.tracks_mean, s.tracks_max, s.pool_full_frames, s.replaced, s.fill_empty_cycles,
                 s.violations, s.errors
             );
         }
@@ -787,13 +800,20 @@ pub fn main(args: SoakArgs) -> CliResult {
     );
     let _ = writeln!(
         out,
-        "  detector: sigma {} px, min_votes {}, min_length {} px, fill_gap {} px",
-        r.floors.sigma, r.floors.min_votes, r.floors.min_length, r.floors.fill_gap
+        "  detector: sigma {} px, min_votes {}, min_length {} px, fill_gap {} px; pool_size {}",
+        r.floors.sigma,
+        r.floors.min_votes,
+        r.floors.min_length,
+        r.floors.fill_gap,
+        r.floors.pool_size
     );
     let _ = writeln!(
         out,
-        "  invariant violations {}, step errors {}, pool full→empty cycles {}",
-        r.violations, r.errors, r.fill_empty_cycles
+        "  invariant violations {}, step errors {}, pool full→empty cycles {}, trackers replaced {}",
+        r.violations,
+        r.errors,
+        r.fill_empty_cycles,
+        r.windows.iter().map(|w| w.replaced).sum::<u64>()
     );
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&r)?)
@@ -830,7 +850,8 @@ mod tests {
                 sigma: 1.5,
                 min_votes: 6,
                 min_length: 6.0,
-                fill_gap: 4.0
+                fill_gap: 4.0,
+                pool_size: 10,
             }
         );
         // in between, the values scale with the diagonal

@@ -1,6 +1,7 @@
 //! A short soak (the long one is `snowline soak`, figures in docs/reliability.md):
 //! 20,000 frames of 64x48 through the whole pipeline, every episode of the scene cycle
-//! five times. Alone in its test binary so the process's RSS is the soak's own.
+//! five times, the tracker pool filling and emptying in each. Alone in its test binary
+//! so the process's RSS is the soak's own.
 
 use snowline::soak::{self, SoakConfig, RSS_SLACK_KIB};
 
@@ -37,6 +38,22 @@ fn twenty_thousand_frames_keep_memory_flat_and_every_output_valid() {
             w.index
         );
     }
+    // the pool filled and emptied again in every window (the lattice episode fills the
+    // pool sized for 64x48 by `soak_params`, the empty episode empties it)
+    assert_eq!(r.floors.pool_size, 10);
+    for w in &r.windows {
+        assert!(
+            w.pool_full_frames > 0,
+            "window {}: the pool never filled",
+            w.index
+        );
+    }
+    assert!(
+        r.fill_empty_cycles >= r.windows.len() as u64,
+        "{} full→empty cycles in {} windows",
+        r.fill_empty_cycles,
+        r.windows.len()
+    );
     // time is judged loosely here (a loaded test machine); the long soak uses ±25%
     assert!(
         r.drift().abs() < 0.5,
