@@ -71,6 +71,21 @@ pub fn robust_weight(gt: f32, inv_c2: f32) -> f32 {
     u * u
 }
 
+/// The 15-bit value of a half-word as f32. Through `i32`: the same value as a `u32`
+/// conversion, but one SIMD instruction (x86 and ARM have no vector u32 → f32 before
+/// AVX-512; a `u32` conversion there goes through 64 bits lane by lane).
+#[inline(always)]
+fn fix(q: u32) -> f32 {
+    (q & VALUE_MASK) as i32 as f32
+}
+
+/// A pixel index as f32 (frames are far below 2^24 pixels, where this is exact), via
+/// `u32`: the same value as `as f32` on the `usize`, without the 64-bit conversion.
+#[inline(always)]
+fn fidx(i: usize) -> f32 {
+    i as u32 as f32
+}
+
 /// Fills row `y` of S = P' + C and D = P' − C, P' the previous frame's plane resampled at
 /// `warp` (level coordinates, current → previous), or the plane itself for `None`.
 /// Tainted or out-of-frame pixels are NaN, which the accumulation treats as unusable.
@@ -87,8 +102,8 @@ pub fn fill_row(
     match warp {
         None => {
             for ((sv, dv), &p) in s.iter_mut().zip(d.iter_mut()).zip(row) {
-                let a = (p & VALUE_MASK) as f32 * UNIT;
-                let b = ((p >> 16) & VALUE_MASK) as f32 * UNIT;
+                let a = fix(p) * UNIT;
+                let b = fix(p >> 16) * UNIT;
                 let bad = p & (TAINT | TAINT << 16) != 0;
                 *sv = if bad { f32::NAN } else { a + b }.to_bits();
                 *dv = if bad { f32::NAN } else { a - b }.to_bits();
@@ -101,7 +116,7 @@ pub fn fill_row(
 /// Resamples one pixel (the general path: any position, frame edges, taint).
 #[inline(always)]
 fn warp_pixel(plane: &[u32], w: usize, h: usize, sx: f32, sy: f32, cur: u32) -> (u32, u32) {
-    let b = ((cur >> 16) & VALUE_MASK) as f32 * UNIT;
+    let b = fix(cur >> 16) * UNIT;
     let mut val = f32::NAN;
     let (xmax, ymax) = ((w - 1) as f32, (h - 1) as f32);
     // NaN coordinates fail these comparisons too
@@ -115,7 +130,7 @@ fn warp_pixel(plane: &[u32], w: usize, h: usize, sx: f32, sy: f32, cur: u32) -> 
         let i = iy * w + ix;
         if let (Some(r0), Some(r1)) = (plane.get(i..i + 2), plane.get(i + w..i + w + 2)) {
             if (r0[0] | r0[1] | r1[0] | r1[1]) & TAINT == 0 {
-                let v = |q: u32| (q & VALUE_MASK) as f32;
+                let v = fix;
                 let top = v(r0[0]) + fx * (v(r0[1]) - v(r0[0]));
                 let bot = v(r1[0]) + fx * (v(r1[1]) - v(r1[0]));
                 val = (top + fy * (bot - top)) * UNIT;
@@ -127,6 +142,9 @@ fn warp_pixel(plane: &[u32], w: usize, h: usize, sx: f32, sy: f32, cur: u32) -> 
 
 /// Pixels per vector step of the resampling.
 const WCHUNK: usize = 8;
+
+/// Lane offsets 0, 1, …, 7 as floats.
+const LANE_OFFSET: [f32; WCHUNK] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
 
 /// Resamples row `y` through `m`, eight pixels at a time. Along a row the source point
 /// moves linearly; for rotations under 7° and scale changes under 12 % the integer
@@ -148,7 +166,7 @@ fn warp_row(
 ) {
     let yf = y as f32;
     let (bx, by) = (m.a12 * yf + m.tx, m.a22 * yf + m.ty);
-    let src = |x: usize| (m.a11 * x as f32 + bx, m.a21 * x as f32 + by);
+    let src = |x: usize| (m.a11 * fidx(x) + bx, m.a21 * fidx(x) + by);
     let n = w.min(row.len()).min(s.len()).min(d.len());
     let mut x = 0;
     while x + WCHUNK <= n {
@@ -157,9 +175,11 @@ fn warp_row(
         let (sx1, sy1) = src(x + WCHUNK - 1);
         let ok = sx0 >= 0.0 && sx1 >= 0.0 && sy0 >= 0.0 && sy1 >= 0.0;
         let done = ok && {
-            let k0 = sx0 as usize as isize - x as isize;
-            let k1 = sx1 as usize as isize - (x + WCHUNK - 1) as isize;
-            let (i0, i1) = (sy0 as usize, sy1 as usize);
+            // non-negative here; u32 saturates like usize for the checks below, and
+            // converts in one instruction
+            let k0 = sx0 as u32 as isize - x as isize;
+            let k1 = sx1 as u32 as isize - (x + WCHUNK - 1) as isize;
+            let (i0, i1) = (sy0 as u32 as usize, sy1 as u32 as usize);
             let kx = k0.min(k1);
             let iy = i0.min(i1);
             let vx = k0 != k1;
@@ -247,19 +267,21 @@ fn warp_step<const VX: bool, const VY: bool>(a: StepArgs<'_>) -> bool {
     }) else {
         return false;
     };
-    let (kx, iyf) = (c0 as f32 - x as f32, iy as f32);
+    let (kx, iyf) = (fidx(c0) - fidx(x), fidx(iy));
+    let x0f = fidx(x);
     let mut sv = [0u32; WCHUNK];
     let mut dv = [0u32; WCHUNK];
     for l in 0..WCHUNK {
-        let xf = (x + l) as f32;
+        // = (x + l) as f32 (exact below 2^24), without a per-lane u64 conversion
+        let xf = x0f + LANE_OFFSET[l];
         let fx = m.a11 * xf + bx - (xf + kx);
         let fy = m.a21 * xf + by - iyf;
         // step to the next column / row where the lane's integer part is one more;
         // branch-free (masks), so every variant vectorises alike
         let cx = (VX && fx >= 1.0) as u32;
         let cy = (VY && fy >= 1.0) as u32;
-        let fx = crate::math::clamp(fx - cx as f32, 0.0, 1.0);
-        let fy = crate::math::clamp(fy - cy as f32, 0.0, 1.0);
+        let fx = crate::math::clamp(fx - cx as i32 as f32, 0.0, 1.0);
+        let fy = crate::math::clamp(fy - cy as i32 as f32, 0.0, 1.0);
         let (mx, my) = (0u32.wrapping_sub(cx), 0u32.wrapping_sub(cy));
         let selx = |p: u32, q: u32| p ^ ((p ^ q) & mx);
         let sely = |p: u32, q: u32| p ^ ((p ^ q) & my);
@@ -271,11 +293,11 @@ fn warp_step<const VX: bool, const VY: bool>(a: StepArgs<'_>) -> bool {
         let b1 = selx(a21[l], a22[l]);
         let (p00, p01) = (sely(t0, m0), sely(t1, m1));
         let (p10, p11) = (sely(m0, b0), sely(m1, b1));
-        let v = |q: u32| (q & VALUE_MASK) as f32;
+        let v = fix;
         let top = v(p00) + fx * (v(p01) - v(p00));
         let bot = v(p10) + fx * (v(p11) - v(p10));
         let val = (top + fy * (bot - top)) * UNIT;
-        let b = ((cc[l] >> 16) & VALUE_MASK) as f32 * UNIT;
+        let b = fix(cc[l] >> 16) * UNIT;
         let bad = (p00 | p01 | p10 | p11 | cc[l] >> 16) & TAINT != 0;
         sv[l] = if bad { f32::NAN } else { val + b }.to_bits();
         dv[l] = if bad { f32::NAN } else { val - b }.to_bits();
@@ -356,7 +378,7 @@ fn accumulate<const ROBUST: bool, const CHECK: bool>(
         let o = c * LANES;
         let (r8, l8) = (&right[o..o + LANES], &left[o..o + LANES]);
         let (u8, d8, t8) = (&up[o..o + LANES], &dn[o..o + LANES], &d[o..o + LANES]);
-        let base = c as f32 * step;
+        let base = fidx(c) * step;
         for l in 0..LANES {
             let xs = lane_x[l] + base;
             let gx = 0.25 * (f32::from_bits(r8[l]) - f32::from_bits(l8[l]));
@@ -366,7 +388,7 @@ fn accumulate<const ROBUST: bool, const CHECK: bool>(
         }
     }
     for i in chunks * LANES..n {
-        let xs = x0 + i as f32 * dx;
+        let xs = x0 + fidx(i) * dx;
         let gx = 0.25 * (f32::from_bits(right[i]) - f32::from_bits(left[i]));
         let gy = 0.25 * (f32::from_bits(dn[i]) - f32::from_bits(up[i]));
         pixel::<ROBUST, CHECK>(&mut acc, 0, xs, gx, gy, f32::from_bits(d[i]), inv_c2);

@@ -250,9 +250,7 @@ fn smooth_r<const R: usize>(
     }
     let (row_sat, rest) = flags.split_at_mut(2 * h);
     let (fp, rest) = rest.split_at_mut(w);
-    let (fc, rest) = rest.split_at_mut(w);
-    let (tp, rest) = rest.split_at_mut(w);
-    let tc = &mut rest[..w];
+    let tp = &mut rest[..w];
     let _ = tmp;
     // Which rows hold a saturated pixel (most hold none, and their taint pass is skipped).
     if let Some(s) = saturation {
@@ -294,33 +292,22 @@ fn smooth_r<const R: usize>(
             horizontal::<R>(&vp, &vc, n, &ht, &mut out[x0..x1]);
             x0 = x1;
         }
-        // 4. taint: OR of saturated raw pixels within `reach` rows and columns
-        if let Some(s) = saturation {
-            let y0 = (y as isize - reach).max(0) as usize;
-            let y1 = (y + reach as usize).min(h - 1);
-            let (mut sp, mut sc) = (false, false);
-            for yy in y0..=y1 {
-                sp |= row_sat[2 * yy] != 0;
-                sc |= row_sat[2 * yy + 1] != 0;
-            }
-            if sp || sc {
-                fp.fill(0);
-                fc.fill(0);
-                for yy in y0..=y1 {
-                    let a = &prev[yy * w..(yy + 1) * w];
-                    let b = &cur[yy * w..(yy + 1) * w];
-                    for ((f, &p), (g, &c)) in fp.iter_mut().zip(a).zip(fc.iter_mut().zip(b)) {
-                        *f |= (p >= s) as u8;
-                        *g |= (c >= s) as u8;
-                    }
+    }
+    // 4. taint: every saturated raw pixel taints the plane within `reach` rows and
+    //    columns of its own frame's half. Saturation is sparse: only rows holding one
+    //    are visited, and only 16-column spans holding one touch the plane.
+    if let Some(s) = saturation {
+        let reach = reach as usize;
+        for y in 0..h {
+            for k in 0..2 {
+                if row_sat[2 * y + k] == 0 {
+                    continue;
                 }
-                tp.copy_from_slice(fp);
-                tc.copy_from_slice(fc);
-                hfilter::<true>(tp, reach as usize, fp);
-                hfilter::<true>(tc, reach as usize, fc);
-                for ((o, &f), &g) in out.iter_mut().zip(fp.iter()).zip(fc.iter()) {
-                    *o |= (f as u32) << 15 | (g as u32) << 31;
+                let img = if k == 0 { prev } else { cur };
+                for (f, &p) in fp.iter_mut().zip(&img[y * w..(y + 1) * w]) {
+                    *f = (p >= s) as u8;
                 }
+                mark_specks(fp, tp, w, h, y, reach, k, plane);
             }
         }
     }
@@ -639,8 +626,22 @@ fn mark_specks(
     plane: &mut [u32],
 ) {
     let n = w.min(m.len()).min(tmp.len());
+    if n == 0 {
+        return;
+    }
+    // horizontal dilation by `reach`, sparse: each set pixel sets its window (the same
+    // as a max filter with replicated borders, at most (2·reach + 1)·w writes)
     tmp[..n].copy_from_slice(&m[..n]);
-    hfilter::<true>(&tmp[..n], reach, &mut m[..n]);
+    m[..n].fill(0);
+    for (c, span) in tmp[..n].chunks(CHUNK).enumerate() {
+        if span.iter().all(|&f| f == 0) {
+            continue;
+        }
+        for (i, _) in span.iter().enumerate().filter(|(_, &f)| f != 0) {
+            let x = c * CHUNK + i;
+            m[x.saturating_sub(reach)..(x + reach + 1).min(n)].fill(1);
+        }
+    }
     let bit = TAINT << (16 * k);
     let (y0, y1) = (y.saturating_sub(reach), (y + reach).min(h - 1));
     // snow is sparse: only 16-column spans holding a mark touch the plane's rows
