@@ -12,9 +12,12 @@
 //! the smoothed value and its derivatives are not trustworthy. Taint propagates up the
 //! pyramid as the OR over the binomial's support.
 //!
-//! **Cost.** Level 0: a vertical then a horizontal pass of `2r+1` taps (r = ⌈3σ⌉) over
-//! both frames in integer arithmetic, plus, only on rows near a saturated pixel, an OR
-//! pass for the taint. Each coarser level costs a quarter of the one before.
+//! **Cost.** Level 0: a vertical then a horizontal pass of `2r+1` taps (r = ⌈2σ⌉) over
+//! both frames in integer arithmetic (≈ 1.7 M instructions at 340x185), plus the taint:
+//! each raw row holding a saturated pixel is dilated once and ORed into the 16-column
+//! spans of the plane rows it reaches (it used to be redone for every plane row near
+//! one: 1.9 M instructions on `tex_snow_rot5`, now 0.6 M). Each coarser level costs a
+//! quarter of the one before.
 
 /// Most pyramid levels the scratch layout holds.
 pub const LEVELS_MAX: usize = 5;
@@ -629,24 +632,14 @@ fn mark_specks(
     if n == 0 {
         return;
     }
-    // horizontal dilation by `reach`, sparse: each set pixel sets its window (the same
-    // as a max filter with replicated borders, at most (2·reach + 1)·w writes)
     tmp[..n].copy_from_slice(&m[..n]);
-    m[..n].fill(0);
-    for (c, span) in tmp[..n].chunks(CHUNK).enumerate() {
-        if span.iter().all(|&f| f == 0) {
-            continue;
-        }
-        for (i, _) in span.iter().enumerate().filter(|(_, &f)| f != 0) {
-            let x = c * CHUNK + i;
-            m[x.saturating_sub(reach)..(x + reach + 1).min(n)].fill(1);
-        }
-    }
+    hfilter::<true>(&tmp[..n], reach, &mut m[..n]);
     let bit = TAINT << (16 * k);
     let (y0, y1) = (y.saturating_sub(reach), (y + reach).min(h - 1));
     // snow is sparse: only 16-column spans holding a mark touch the plane's rows
     for (c, span) in m[..n].chunks(CHUNK).enumerate() {
-        if span.iter().all(|&f| f == 0) {
+        // an OR over the span (vectorises; `all` tests byte by byte)
+        if span.iter().fold(0u8, |a, &f| a | f) == 0 {
             continue;
         }
         let x0 = c * CHUNK;
@@ -811,6 +804,54 @@ mod tests {
                 let p = plane[y * w + x];
                 assert_eq!(p & TAINT != 0, near, "({x},{y})");
                 assert_eq!(p & (TAINT << 16), 0);
+            }
+        }
+    }
+
+    #[test]
+    fn taint_equals_brute_force_reach_of_saturated_pixels_at_borders_and_in_clusters() {
+        // scattered and clustered saturated pixels, some on the frame's edges and
+        // corners, different in the two frames; widths around the 16-column spans
+        for (w, h, sigma) in [(40, 30, 1.0), (97, 23, 1.2), (33, 17, 2.0)] {
+            let mut a = noise(w * h, 7);
+            let mut b = noise(w * h, 8);
+            for v in a.iter_mut().chain(b.iter_mut()) {
+                // mostly below the level; xorshift bytes ≥ 250 are ~2 %
+                *v = if *v >= 250 { 255 } else { *v / 2 };
+            }
+            a[0] = 255;
+            b[w * h - 1] = 255;
+            for x in 10..16 {
+                a[(h / 2) * w + x] = 255;
+            }
+            let k = Kernel::gaussian(sigma);
+            let reach = k.radius + 1;
+            let mut plane = TestBuf::new(0u32, w * h);
+            let mut tmp = TestBuf::new(0u32, 2 * w);
+            let mut flags = TestBuf::new(0u8, 4 * w + 2 * h);
+            smooth_level0(
+                &a,
+                &b,
+                w,
+                h,
+                &k,
+                Some(250),
+                &mut plane,
+                &mut tmp,
+                &mut flags,
+            );
+            for y in 0..h {
+                for x in 0..w {
+                    let near = |img: &[u8]| {
+                        (y.saturating_sub(reach)..=(y + reach).min(h - 1)).any(|yy| {
+                            (x.saturating_sub(reach)..=(x + reach).min(w - 1))
+                                .any(|xx| img[yy * w + xx] >= 250)
+                        })
+                    };
+                    let p = plane[y * w + x];
+                    assert_eq!(p & TAINT != 0, near(&a), "prev ({x},{y}) {w}x{h}");
+                    assert_eq!(p & (TAINT << 16) != 0, near(&b), "cur ({x},{y}) {w}x{h}");
+                }
             }
         }
     }
