@@ -568,54 +568,35 @@ mod tests {
         }
     }
 
+    /// The full filter, and the trackers' coarse one.
+    type Filter = fn(ImageView<'_, u8>, &Line, &GaborParams) -> f32;
+    const FILTERS: [(usize, Filter); 2] = [(N_ALONG, strength), (N_ALONG_COARSE, strength_coarse)];
+
     #[test]
     fn ideal_step_gives_its_contrast_at_lengths_angles_and_subpixel_offsets() {
         let p = GaborParams::DEFAULT;
-        for &len in &[12.0f32, 30.0, 60.0, 120.0, 200.0] {
-            for deg in (0..360).step_by(17) {
-                for &off in &[0.0f32, 0.25, 0.5, 0.8] {
-                    let th = (deg as f32).to_radians();
-                    let l = seg(110.0 + off, 110.0 + 0.37 * off, th, len);
-                    for &(base, c) in &[(10.0f32, 25.0f32), (128.0, 51.0)] {
-                        let img = step_image(&l, base, c);
-                        let v = ImageView::new(&img, W, H).unwrap();
-                        let g = strength(v, &l, &p);
-                        let want = c / 255.0;
-                        assert!(
-                            math::abs(g - want) <= 0.06 * want,
-                            "len {len} deg {deg} off {off}: G {g} want {want}"
-                        );
-                        // reversed line: same magnitude, opposite sign
-                        let gr = strength(v, &l.reversed(), &p);
-                        assert!(math::abs(gr + g) < 2e-4);
-                    }
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn coarse_filter_gives_the_contrast_of_an_ideal_step_too() {
-        let p = GaborParams::DEFAULT;
-        for &len in &[12.0f32, 30.0, 60.0, 120.0, 200.0] {
-            for deg in (0..360).step_by(17) {
-                for &off in &[0.0f32, 0.25, 0.5, 0.8] {
-                    let th = (deg as f32).to_radians();
-                    let l = seg(110.0 + off, 110.0 + 0.37 * off, th, len);
-                    for &(base, c) in &[(10.0f32, 25.0f32), (128.0, 51.0)] {
-                        let img = step_image(&l, base, c);
-                        let v = ImageView::new(&img, W, H).unwrap();
-                        let g = strength_coarse(v, &l, &p);
-                        let want = c / 255.0;
-                        assert!(
-                            math::abs(g - want) <= 0.06 * want,
-                            "len {len} deg {deg} off {off}: G {g} want {want}"
-                        );
-                        let gr = strength_coarse(v, &l.reversed(), &p);
-                        assert!(math::abs(gr + g) < 2e-4);
-                        // and it agrees with the full filter on the step
-                        let full = strength(v, &l, &p);
-                        assert!(math::abs(g - full) <= 0.03 * want, "{g} vs {full}");
+        for &(n_along, filter) in &FILTERS {
+            for &len in &[12.0f32, 30.0, 60.0, 120.0, 200.0] {
+                for deg in (0..360).step_by(17) {
+                    for &off in &[0.0f32, 0.25, 0.5, 0.8] {
+                        let th = (deg as f32).to_radians();
+                        let l = seg(110.0 + off, 110.0 + 0.37 * off, th, len);
+                        for &(base, c) in &[(10.0f32, 25.0f32), (128.0, 51.0)] {
+                            let img = step_image(&l, base, c);
+                            let v = ImageView::new(&img, W, H).unwrap();
+                            let g = filter(v, &l, &p);
+                            let want = c / 255.0;
+                            assert!(
+                                math::abs(g - want) <= 0.06 * want,
+                                "{n_along} taps, len {len} deg {deg} off {off}: G {g} want {want}"
+                            );
+                            // reversed line: same magnitude, opposite sign
+                            let gr = filter(v, &l.reversed(), &p);
+                            assert!(math::abs(gr + g) < 2e-4);
+                            // and the coarse filter agrees with the full one on the step
+                            let full = strength(v, &l, &p);
+                            assert!(math::abs(g - full) <= 0.03 * want, "{g} vs {full}");
+                        }
                     }
                 }
             }
@@ -663,10 +644,7 @@ mod tests {
             *v = (rng >> 24) as u8;
         }
         let img = ImageView::new(&px, W, H).unwrap();
-        type Filter = fn(ImageView<'_, u8>, &Line, &GaborParams) -> f32;
-        let filters: [(usize, Filter); 2] =
-            [(N_ALONG, strength), (N_ALONG_COARSE, strength_coarse)];
-        for &(n_along, filter) in &filters {
+        for &(n_along, filter) in &FILTERS {
             for t in 0..20 {
                 let l = seg(
                     20.0 + 9.0 * t as f32,

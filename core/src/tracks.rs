@@ -554,21 +554,11 @@ fn sim(a: &Line, b: &Line) -> f32 {
     }
 }
 
-/// G × length of a tracker's mean (0 for a non-finite or negative strength): the
-/// replacement policy's measure, the same as the merge order's.
-fn tracker_score(t: &Tracker) -> f32 {
-    let v = t.strength * t.line.length();
+/// G × length of a line (0 for a non-finite or non-positive product): the replacement
+/// policy's measure of a tracker's mean and of a detection, the same as the merge order's.
+fn score(strength: f32, line: &Line) -> f32 {
+    let v = strength * line.length();
     if v.is_finite() && v > 0.0 {
-        v
-    } else {
-        0.0
-    }
-}
-
-/// G × length of a detection.
-fn detection_score(d: &Detection) -> f32 {
-    let v = d.strength * d.line.length();
-    if v.is_finite() {
         v
     } else {
         0.0
@@ -645,13 +635,13 @@ impl TrackPool {
             if protected {
                 continue;
             }
-            let score = tracker_score(t);
+            let mine = score(t.strength, &t.line);
             let weaker = match best {
                 None => true,
-                Some((_, s, id)) => score < s || (score == s && t.id > id),
+                Some((_, s, id)) => mine < s || (mine == s && t.id > id),
             };
             if weaker {
-                best = Some((slot, score, t.id));
+                best = Some((slot, mine, t.id));
             }
         }
         best.map(|(slot, s, _)| (slot, s))
@@ -762,9 +752,9 @@ impl TrackPool {
         }
         sort_by_key_desc(&mut order, |&di| dets.get(di).map_or(0.0, |d| d.strength));
         let cap = (params.pool_size as usize).clamp(1, M_MAX);
+        let mut live = self.slots.iter().filter(|s| s.is_some()).count();
         for &di in order.iter() {
             let Some(d) = dets.get(di) else { continue };
-            let live = self.slots.iter().filter(|s| s.is_some()).count();
             let free = if live < cap {
                 self.slots.iter().position(|s| s.is_none())
             } else {
@@ -775,7 +765,7 @@ impl TrackPool {
                 Some(_) => None,
                 None if params.replace != 0 => self
                     .weakest_unprotected(params)
-                    .filter(|&(_, score)| detection_score(d) > score),
+                    .filter(|&(_, s)| score(d.strength, &d.line) > s),
                 None => None,
             };
             let Some(slot) = free.or(victim.map(|(v, _)| v)) else {
@@ -802,6 +792,8 @@ impl TrackPool {
                     c.spawned += 1;
                     if victim.is_some() {
                         c.replaced += 1;
+                    } else {
+                        live += 1;
                     }
                     if let Some(s) = self.slots.get_mut(slot) {
                         *s = Some(t);
