@@ -44,6 +44,27 @@
 //!   track.
 //! - **MOTA-like** = 1 − (FN + FP + IDSW) / truth (with IDSW = 0 for detections).
 //!
+//! # What the errors are (`errors` in the JSON)
+//!
+//! Each unmatched line is put in one class by its smallest unsigned similarity S to a
+//! line of the other set on the same frame (τ as above):
+//!
+//! - false positive **duplicate**: S ≤ τ to a truth line (which is then matched to
+//!   another system line, or greedy matching would have paired them): a second line on
+//!   one edge — an edge the system splits into fragments where the truth has one piece,
+//!   or two tracks on one edge;
+//! - false positive **misplaced**: τ < S ≤ 3τ: a line near a truth edge but off it
+//!   (lagging, tilted, too long);
+//! - false positive **spurious**: nothing within 3τ (snow, lighting, background);
+//! - false negative **taken**: S ≤ τ to a system line matched to another truth line —
+//!   one system line spanning two truth pieces, or the two edges of a thin bar under
+//!   the unsigned similarity;
+//! - false negative **misplaced**: τ < S ≤ 3τ;
+//! - false negative **absent**: no system line within 3τ.
+//!
+//! The classes sum to FP and FN; they say whether the errors are detection failures or
+//! disagreements about where an edge starts, ends or breaks.
+//!
 //! # Cost
 //!
 //! Per frame O(s·t) similarity evaluations and a sort of the candidates, for s system
@@ -541,9 +562,79 @@ pub struct Score {
     /// Truth lines and matched truth lines by truth length ([`LENGTH_BUCKETS`]): where
     /// the misses are.
     pub by_length: Vec<LengthBucket>,
+    /// The false positives and false negatives by kind (see the module docs).
+    pub errors: ErrorKinds,
     /// Per-frame counts (not in the JSON; see `--per-frame`).
     #[serde(skip)]
     pub per_frame: Vec<FrameScore>,
+}
+
+/// Factor of τ within which an unmatched line counts as *misplaced* rather than
+/// spurious (FP) or absent (FN).
+pub const NEAR_FACTOR: f32 = 3.0;
+
+/// Unmatched lines by kind (see the module docs): FP and FN split into classes that
+/// sum to them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct ErrorKinds {
+    /// FP within τ of a truth line matched to another system line.
+    pub fp_duplicate: u64,
+    /// FP within 3τ of a truth line, not within τ.
+    pub fp_misplaced: u64,
+    /// FP with no truth line within 3τ.
+    pub fp_spurious: u64,
+    /// FN within τ of a system line matched to another truth line.
+    pub fn_taken: u64,
+    /// FN within 3τ of a system line, not within τ.
+    pub fn_misplaced: u64,
+    /// FN with no system line within 3τ.
+    pub fn_absent: u64,
+}
+
+impl ErrorKinds {
+    /// Classifies the unmatched lines of one frame, given its one-to-one `pairs`
+    /// (system index, truth index) at threshold `tau`.
+    pub fn of_frame(system: &[Line], truth: &[Line], pairs: &[(usize, usize)], tau: f32) -> Self {
+        let nearest = |l: &Line, others: &[Line]| {
+            others
+                .iter()
+                .map(|o| similarity_unsigned(l, o))
+                .fold(f32::INFINITY, f32::min)
+        };
+        let mut k = ErrorKinds::default();
+        let near = NEAR_FACTOR * tau;
+        for (i, s) in system.iter().enumerate() {
+            if pairs.iter().any(|p| p.0 == i) {
+                continue;
+            }
+            let d = nearest(s, truth);
+            match d {
+                d if d <= tau => k.fp_duplicate += 1,
+                d if d <= near => k.fp_misplaced += 1,
+                _ => k.fp_spurious += 1,
+            }
+        }
+        for (j, t) in truth.iter().enumerate() {
+            if pairs.iter().any(|p| p.1 == j) {
+                continue;
+            }
+            match nearest(t, system) {
+                d if d <= tau => k.fn_taken += 1,
+                d if d <= near => k.fn_misplaced += 1,
+                _ => k.fn_absent += 1,
+            }
+        }
+        k
+    }
+
+    fn add(&mut self, o: &ErrorKinds) {
+        self.fp_duplicate += o.fp_duplicate;
+        self.fp_misplaced += o.fp_misplaced;
+        self.fp_spurious += o.fp_spurious;
+        self.fn_taken += o.fn_taken;
+        self.fn_misplaced += o.fn_misplaced;
+        self.fn_absent += o.fn_absent;
+    }
 }
 
 /// Lower bounds (px) of the truth-length classes of [`Score::by_length`].
@@ -626,12 +717,14 @@ pub fn score_with(system: &SystemLines, truth: &Truth, tau: f32, assoc_tau: f32)
             matched: 0,
         })
         .collect();
+    let mut errors = ErrorKinds::default();
     for ((&frame, tl), ids) in truth.frames.iter().zip(&identities) {
         let sl = system.frames.get(&frame).unwrap_or(&empty);
         let s: Vec<Line> = sl.iter().map(|x| x.line).collect();
         let t: Vec<Line> = tl.iter().map(|x| x.line).collect();
         let pairs = match_lines(&s, &t, tau);
         let tp = pairs.len() as u64;
+        errors.add(&ErrorKinds::of_frame(&s, &t, &pairs, tau));
         per_frame.push(FrameScore {
             frame,
             truth: t.len() as u64,
@@ -733,6 +826,7 @@ pub fn score_with(system: &SystemLines, truth: &Truth, tau: f32, assoc_tau: f32)
         lines: system.kind,
         track,
         by_length,
+        errors,
         per_frame,
     }
 }
@@ -929,6 +1023,56 @@ mod tests {
         assert_eq!((f.tp, f.fp, f.fn_), (1, 1, 0));
         // the closer one wins
         assert_eq!(match_lines(&s, &t, 3.0), vec![(1, 0)]);
+    }
+
+    #[test]
+    fn unmatched_lines_are_classed_duplicate_misplaced_spurious_taken_absent() {
+        // truth: T0 y=10, T1 y=50, T2 a copy of T0, T3 y=100, T4 y=300 (all 0..100)
+        let t = [
+            h(10.0, 0.0, 100.0),
+            h(50.0, 0.0, 100.0),
+            h(10.0, 0.0, 100.0),
+            h(100.0, 0.0, 100.0),
+            h(300.0, 0.0, 100.0),
+        ];
+        // system: S0 on T0, S1 7 px off T1, S2 far from all, S3 on T3, S4 1 px off T3
+        let s = [
+            h(10.0, 0.0, 100.0),
+            h(57.0, 0.0, 100.0),
+            h(150.0, 0.0, 100.0),
+            h(100.0, 0.0, 100.0),
+            h(101.0, 0.0, 100.0),
+        ];
+        let pairs = match_lines(&s, &t, 3.0);
+        assert_eq!(pairs, vec![(0, 0), (3, 3)]);
+        let k = ErrorKinds::of_frame(&s, &t, &pairs, 3.0);
+        let want = ErrorKinds {
+            fp_duplicate: 1, // S4: within τ of T3, which S3 took
+            fp_misplaced: 1, // S1: 7 px from T1, 3 < 7 ≤ 9
+            fp_spurious: 1,  // S2
+            fn_taken: 1,     // T2: S0 is on it but matched T0
+            fn_misplaced: 1, // T1
+            fn_absent: 1,    // T4
+        };
+        assert_eq!(k, want);
+        // the boundary of "misplaced" is inclusive at 3τ
+        let k = ErrorKinds::of_frame(&[h(19.0, 0.0, 100.0)], &[h(10.0, 0.0, 100.0)], &[], 3.0);
+        assert_eq!((k.fp_misplaced, k.fn_misplaced), (1, 1));
+        let k = ErrorKinds::of_frame(&[h(19.5, 0.0, 100.0)], &[h(10.0, 0.0, 100.0)], &[], 3.0);
+        assert_eq!((k.fp_spurious, k.fn_absent), (1, 1));
+        // over a clip the classes sum to FP and FN
+        let sc = score(
+            &sys(
+                LinesKind::Detections,
+                &s.iter().map(|l| (0, None, *l)).collect::<Vec<_>>(),
+            ),
+            &truth(&t.iter().map(|l| (0, Some(*l), None)).collect::<Vec<_>>()),
+            3.0,
+        );
+        let e = sc.errors;
+        assert_eq!(e.fp_duplicate + e.fp_misplaced + e.fp_spurious, sc.fp);
+        assert_eq!(e.fn_taken + e.fn_misplaced + e.fn_absent, sc.fn_);
+        assert_eq!(e, want);
     }
 
     #[test]

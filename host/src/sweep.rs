@@ -942,6 +942,7 @@ pub fn report_main(args: ReportArgs) -> CliResult {
     md.push('\n');
     if let Some(r) = &inspection_default {
         md.push_str(&misses_by_length(r));
+        md.push_str(&errors_by_kind(r));
     }
     // 2. the sweeps of Table 4.1 on inspection (the clip of step 1, not made again)
     let s = match inspection_clip {
@@ -1082,6 +1083,52 @@ fn misses_by_length(r: &SweepResult) -> String {
             } else {
                 pct(mean_ci(&trk).0)
             }
+        ));
+    }
+    md.push('\n');
+    md
+}
+
+/// The "what the errors are" table: FP and FN of the detector and of the tracker
+/// (mean over the seeds) by kind ([`eval::ErrorKinds`]), from the jobs of one setting,
+/// as percentages of the truth lines.
+fn errors_by_kind(r: &SweepResult) -> String {
+    let Some(first) = r.jobs.first() else {
+        return String::new();
+    };
+    let mut md = String::from(
+        "### What the errors are (`inspection`, defaults)\n\n\
+         Each unmatched line classed by its nearest line of the other set on the same \
+         frame (`snowline eval` prints these as `errors`): a *duplicate* false positive \
+         lies within τ of a truth line that another system line took (an edge split \
+         into fragments where the truth has one piece, or two tracks on one edge); a \
+         *taken* miss lies within τ of a system line matched to another truth line (one \
+         line over two truth pieces, or the two edges of a thin bar); *misplaced* is \
+         within 3τ; the rest is spurious (FP) or absent (FN). Percent of truth lines.\n\n\
+         | kind | detector | tracker |\n|---|---|---|\n",
+    );
+    type Get = fn(&eval::ErrorKinds) -> u64;
+    let kinds: [(&str, Get); 6] = [
+        ("FP duplicate", |e| e.fp_duplicate),
+        ("FP misplaced", |e| e.fp_misplaced),
+        ("FP spurious", |e| e.fp_spurious),
+        ("FN taken", |e| e.fn_taken),
+        ("FN misplaced", |e| e.fn_misplaced),
+        ("FN absent", |e| e.fn_absent),
+    ];
+    let rate = |s: &Score, g: Get| {
+        if s.truth == 0 {
+            f64::NAN
+        } else {
+            g(&s.errors) as f64 / s.truth as f64
+        }
+    };
+    for (name, g) in kinds {
+        let trk: Vec<f64> = r.jobs.iter().map(|j| rate(&j.tracker, g)).collect();
+        md.push_str(&format!(
+            "| {name} | {} | {} |\n",
+            pct(rate(&first.detector, g)),
+            pct(mean_ci(&trk).0)
         ));
     }
     md.push('\n');
