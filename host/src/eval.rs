@@ -53,13 +53,15 @@
 //!   another system line, or greedy matching would have paired them): a second line on
 //!   one edge — an edge the system splits into fragments where the truth has one piece,
 //!   or two tracks on one edge;
-//! - false positive **misplaced**: τ < S ≤ 3τ: a line near a truth edge but off it
-//!   (lagging, tilted, too long);
+//! - false positive **misplaced**: τ < S ≤ 3τ to a truth line within 10° of its
+//!   orientation (mod 180°): a line near a truth edge but off it (lagging, shifted,
+//!   tilted); a line that only crosses a truth edge at a larger angle is not a
+//!   misplaced copy of it;
 //! - false positive **spurious**: nothing within 3τ (snow, lighting, background);
 //! - false negative **taken**: S ≤ τ to a system line matched to another truth line —
 //!   one system line spanning two truth pieces, or the two edges of a thin bar under
 //!   the unsigned similarity;
-//! - false negative **misplaced**: τ < S ≤ 3τ;
+//! - false negative **misplaced**: τ < S ≤ 3τ to a system line within 10°;
 //! - false negative **absent**: no system line within 3τ.
 //!
 //! The classes sum to FP and FN; they say whether the errors are detection failures or
@@ -573,6 +575,16 @@ pub struct Score {
 /// spurious (FP) or absent (FN).
 pub const NEAR_FACTOR: f32 = 3.0;
 
+/// Largest unsigned orientation difference (degrees) for an unmatched line to count
+/// as a misplaced copy of a line of the other set.
+pub const NEAR_ANGLE_DEG: f32 = 10.0;
+
+/// Unsigned orientation difference of two lines, degrees in [0, 90].
+fn angle_between(a: &Line, b: &Line) -> f32 {
+    let d = (a.theta() - b.theta()).to_degrees().rem_euclid(180.0);
+    d.min(180.0 - d)
+}
+
 /// Unmatched lines by kind (see the module docs): FP and FN split into classes that
 /// sum to them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
@@ -595,11 +607,20 @@ impl ErrorKinds {
     /// Classifies the unmatched lines of one frame, given its one-to-one `pairs`
     /// (system index, truth index) at threshold `tau`.
     pub fn of_frame(system: &[Line], truth: &[Line], pairs: &[(usize, usize)], tau: f32) -> Self {
+        // smallest S to any line, and smallest S to a line of nearly the same
+        // orientation
         let nearest = |l: &Line, others: &[Line]| {
             others
                 .iter()
-                .map(|o| similarity_unsigned(l, o))
-                .fold(f32::INFINITY, f32::min)
+                .fold((f32::INFINITY, f32::INFINITY), |(any, par), o| {
+                    let d = similarity_unsigned(l, o);
+                    let par = if angle_between(l, o) <= NEAR_ANGLE_DEG {
+                        par.min(d)
+                    } else {
+                        par
+                    };
+                    (any.min(d), par)
+                })
         };
         let mut k = ErrorKinds::default();
         let near = NEAR_FACTOR * tau;
@@ -607,10 +628,9 @@ impl ErrorKinds {
             if pairs.iter().any(|p| p.0 == i) {
                 continue;
             }
-            let d = nearest(s, truth);
-            match d {
-                d if d <= tau => k.fp_duplicate += 1,
-                d if d <= near => k.fp_misplaced += 1,
+            match nearest(s, truth) {
+                (d, _) if d <= tau => k.fp_duplicate += 1,
+                (_, d) if d <= near => k.fp_misplaced += 1,
                 _ => k.fp_spurious += 1,
             }
         }
@@ -619,8 +639,8 @@ impl ErrorKinds {
                 continue;
             }
             match nearest(t, system) {
-                d if d <= tau => k.fn_taken += 1,
-                d if d <= near => k.fn_misplaced += 1,
+                (d, _) if d <= tau => k.fn_taken += 1,
+                (_, d) if d <= near => k.fn_misplaced += 1,
                 _ => k.fn_absent += 1,
             }
         }
@@ -1060,6 +1080,20 @@ mod tests {
         assert_eq!((k.fp_misplaced, k.fn_misplaced), (1, 1));
         let k = ErrorKinds::of_frame(&[h(19.5, 0.0, 100.0)], &[h(10.0, 0.0, 100.0)], &[], 3.0);
         assert_eq!((k.fp_spurious, k.fn_absent), (1, 1));
+        // a line crossing the truth at 20° in its middle is within 3τ (S ≈ 8.8 by the
+        // two triangles) but is not a misplaced copy of it; one at 8° crossing near its
+        // end (S ≈ 5.3) is
+        let t20 = Line::new(0.0, -18.2, 100.0, 18.2);
+        assert!((20.0 - angle_between(&t20, &h(0.0, 0.0, 100.0))).abs() < 0.1);
+        let d = similarity_unsigned(&t20, &h(0.0, 0.0, 100.0));
+        assert!(d > 3.0 && d <= 9.0, "{d}");
+        let k = ErrorKinds::of_frame(&[t20], &[h(0.0, 0.0, 100.0)], &[], 3.0);
+        assert_eq!((k.fp_spurious, k.fn_absent), (1, 1));
+        let t8 = Line::new(0.0, 5.0 - 7.0, 100.0, 5.0 + 7.0);
+        let d = similarity_unsigned(&t8, &h(0.0, 0.0, 100.0));
+        assert!(d > 3.0 && d <= 9.0, "{d}");
+        let k = ErrorKinds::of_frame(&[t8], &[h(0.0, 0.0, 100.0)], &[], 3.0);
+        assert_eq!((k.fp_misplaced, k.fn_misplaced), (1, 1));
         // over a clip the classes sum to FP and FN
         let sc = score(
             &sys(
