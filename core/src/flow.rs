@@ -87,7 +87,8 @@
 //!
 //! Scratch: [`scratch_words`] = the pyramid planes (4/3·w·h words for five levels)
 //! plus six rows, 86 041 words at 340x185 (under the 3/2·w·h budget), and
-//! [`scratch_bytes`] = 30·w bytes (the opening's row rings). Work is bounded by
+//! [`scratch_bytes`] = 32·w + 32 bytes (the opening's row rings and the min/max
+//! filter's two padded rows). Work is bounded by
 //! `levels × max(iterations, final_iterations)` passes whatever the pixels hold:
 //! each pass is one resampling and one accumulation over a level (the accumulation is
 //! 15 multiply-adds per pixel in 4 SIMD lanes, see `lk`), plus a 6×6 solve and a fixed
@@ -575,11 +576,13 @@ pub const fn scratch_words(w: usize, h: usize) -> usize {
 }
 
 /// `u8` scratch bytes the estimator needs for a `w`×`h` frame: the despeckle rings at the
-/// largest radius (the smoothing's taint rows, `4w + 2h`, are fewer). With at least
-/// `4w + 2h` but fewer than this, the estimate runs without the despeckled levels.
+/// largest radius (the smoothing's taint rows, `4w + 2h`, are fewer), plus the two padded
+/// rows of the min/max filter. With at least `4w + 2h` but fewer than this, the estimate
+/// runs without the despeckled levels or with the slower direct min/max filter (same
+/// result).
 pub const fn scratch_bytes(w: usize, h: usize) -> usize {
-    let a = 4 * w + 2 * h;
-    let b = pyramid::open_bytes(w, DESPECKLE_MAX);
+    let a = 2 * w + 2 * h + pyramid::hfilter_bytes(w);
+    let b = pyramid::open_bytes(w, DESPECKLE_MAX) + pyramid::hfilter_bytes(w);
     if a > b {
         a
     } else {

@@ -253,7 +253,7 @@ fn smooth_r<const R: usize>(
     }
     let (row_sat, rest) = flags.split_at_mut(2 * h);
     let (fp, rest) = rest.split_at_mut(w);
-    let tp = &mut rest[..w];
+    let (tp, hbuf) = rest.split_at_mut(w);
     let _ = tmp;
     // Which rows hold a saturated pixel (most hold none, and their taint pass is skipped).
     if let Some(s) = saturation {
@@ -310,7 +310,7 @@ fn smooth_r<const R: usize>(
                 for (f, &p) in fp.iter_mut().zip(&img[y * w..(y + 1) * w]) {
                     *f = (p >= s) as u8;
                 }
-                mark_specks(fp, tp, w, h, y, reach, k, plane);
+                mark_specks(fp, tp, w, h, y, reach, k, plane, hbuf);
             }
         }
     }
@@ -443,6 +443,10 @@ pub fn reduce(src: &[u32], sw: usize, sh: usize, dst: &mut [u32], tmp: &mut [u32
     }
 }
 
+/// Columns per block of [`opened_level1`]'s binomial (its four row buffers live on the
+/// stack).
+const RBLOCK: usize = 128;
+
 /// Bytes [`opened_level1`] needs for a frame `w` wide and opening radius `r`.
 pub const fn open_bytes(w: usize, r: usize) -> usize {
     (2 * (2 * r + 1) + 2 * 5 + 2) * w
@@ -485,12 +489,16 @@ pub fn opened_level1(
     let (e_ring, rest) = bytes.split_at_mut(2 * ne * w);
     let (o_ring, rest) = rest.split_at_mut(2 * 5 * w);
     let (t, rest) = rest.split_at_mut(w);
-    let t2 = &mut rest[..w];
+    let (t2, hbuf) = rest.split_at_mut(w);
     let img = |k: usize| if k == 0 { prev } else { cur };
     let mut next_e = 0usize;
     let mut next_o = 0usize;
-    let mut vp = [0u16; BLOCK + 4];
-    let mut vc = [0u16; BLOCK + 4];
+    // the binomial's rows: vertical taps (two frames) and horizontal taps (two frames),
+    // 1 KiB on the stack in all
+    let mut vp = [0u16; RBLOCK + 4];
+    let mut vc = [0u16; RBLOCK + 4];
+    let mut hp = [0u16; RBLOCK + 2];
+    let mut hc = [0u16; RBLOCK + 2];
     for j in 0..dh {
         let need_o = (2 * j + 2).min(h - 1);
         while next_o <= need_o {
@@ -508,7 +516,7 @@ pub fn opened_level1(
                         }
                     }
                     let slot = (k * ne + next_e % ne) * w;
-                    hfilter::<false>(t, r, &mut e_ring[slot..slot + w]);
+                    hfilter::<false>(t, r, &mut e_ring[slot..slot + w], hbuf);
                 }
                 next_e += 1;
             }
@@ -524,7 +532,7 @@ pub fn opened_level1(
                     }
                 }
                 let o = (k * 5 + next_o % 5) * w;
-                hfilter::<true>(t, r, &mut o_ring[o..o + w]);
+                hfilter::<true>(t, r, &mut o_ring[o..o + w], hbuf);
                 if let Some((plane, tau, reach)) = specks.as_mut() {
                     let raw = &img(k)[next_o * w..(next_o + 1) * w];
                     let mut any = false;
@@ -533,7 +541,7 @@ pub fn opened_level1(
                         any |= *m != 0;
                     }
                     if any {
-                        mark_specks(t, t2, w, h, next_o, *reach, k, plane);
+                        mark_specks(t, t2, w, h, next_o, *reach, k, plane, hbuf);
                     }
                 }
             }
@@ -541,17 +549,25 @@ pub fn opened_level1(
         }
         // binomial reduce of opened rows 2j−2 ..= 2j+2 into level-1 row j
         let out = &mut dst[j * dw..(j + 1) * dw];
-        for k in 0..2 {
-            let rows: [&[u8]; 5] = core::array::from_fn(|q| {
+        let rows: [[&[u8]; 5]; 2] = core::array::from_fn(|k| {
+            core::array::from_fn(|q| {
                 let yy = clamp_index(2 * j as isize + q as isize - 2, h);
                 let o = (k * 5 + yy % 5) * w;
                 &o_ring[o..o + w]
-            });
-            let mut x0 = 0;
-            while x0 < w {
-                // level-0 columns x0 .. x1 (even x0); local index = column − (x0 − 2)
-                let x1 = (x0 + BLOCK).min(w);
-                let v = if k == 0 { &mut vp } else { &mut vc };
+            })
+        });
+        let mut x0 = 0;
+        while x0 < w {
+            // level-0 columns x0 .. x1 (even x0); local index = column − (x0 − 2)
+            let x1 = (x0 + RBLOCK).min(w);
+            let n = x1 - x0;
+            for k in 0..2 {
+                let rows = &rows[k];
+                let (v, hs) = if k == 0 {
+                    (&mut vp, &mut hp)
+                } else {
+                    (&mut vc, &mut hc)
+                };
                 let lo = x0.saturating_sub(2);
                 let hi = (x1 + 2).min(w);
                 let off = 2 - (x0 - lo);
@@ -569,43 +585,47 @@ pub fn opened_level1(
                 for q in 0..off {
                     v[q] = v[off];
                 }
-                for q in off + span..x1 - x0 + 4 {
+                for q in off + span..n + 4 {
                     v[q] = v[off + span - 1];
                 }
-                for (i, x) in (x0..x1).step_by(2).enumerate() {
-                    let q = x - x0;
-                    // ≤ 16·4080 = 65280: value·256, halved to 8.7 fixed point
-                    let s = v[q] as u32
-                        + 4 * v[q + 1] as u32
-                        + 6 * v[q + 2] as u32
-                        + 4 * v[q + 3] as u32
-                        + v[q + 4] as u32;
-                    let val = (s + 1) >> 1;
-                    if let Some(o) = out.get_mut(x0 / 2 + i) {
-                        *o = if k == 0 {
-                            (*o & 0xFFFF_0000) | val
-                        } else {
-                            (*o & 0xFFFF) | val << 16
-                        };
-                    }
+                // the horizontal taps at every column (contiguous, vectorises), the
+                // even ones kept below; ≤ 16·4080 = 65280 (value·256) fits in u16, and
+                // so does the rounding + 1 before the halving to 8.7 fixed point
+                for (((((o, &a), &b), &c), &d), &e) in hs[..n]
+                    .iter_mut()
+                    .zip(&v[..n])
+                    .zip(&v[1..n + 1])
+                    .zip(&v[2..n + 2])
+                    .zip(&v[3..n + 3])
+                    .zip(&v[4..n + 4])
+                {
+                    let s = a
+                        .wrapping_add(b.wrapping_mul(4))
+                        .wrapping_add(c.wrapping_mul(6))
+                        .wrapping_add(d.wrapping_mul(4))
+                        .wrapping_add(e);
+                    *o = s.wrapping_add(1) >> 1;
                 }
-                x0 = x1;
             }
-            if let Some(sat) = saturation {
+            let o = out.get_mut(x0 / 2..(x0 + n).div_ceil(2)).unwrap_or(&mut []);
+            for ((o, p), c) in o.iter_mut().zip(hp.chunks_exact(2)).zip(hc.chunks_exact(2)) {
+                *o = p[0] as u32 | (c[0] as u32) << 16;
+            }
+            x0 = x1;
+        }
+        if let Some(sat) = saturation {
+            for k in 0..2 {
                 // column maxima of the five rows, then the 5-wide window at even columns
-                t.copy_from_slice(rows[0]);
-                for rr in &rows[1..] {
+                t.copy_from_slice(rows[k][0]);
+                for rr in &rows[k][1..] {
                     for (a, &b) in t.iter_mut().zip(rr.iter()) {
                         *a = (*a).max(b);
                     }
                 }
                 if t.iter().fold(0u8, |m, &v| m.max(v)) >= sat {
-                    for (i, o) in out.iter_mut().enumerate() {
-                        let x = 2 * i;
-                        let hot = (x.saturating_sub(2)..(x + 3).min(w)).any(|c| t[c] >= sat);
-                        if hot {
-                            *o |= TAINT << (16 * k);
-                        }
+                    hfilter::<true>(t, 2, t2, hbuf);
+                    for (o, &m) in out.iter_mut().zip(t2.iter().step_by(2)) {
+                        *o |= (TAINT << (16 * k)) & 0u32.wrapping_sub((m >= sat) as u32);
                     }
                 }
             }
@@ -627,13 +647,14 @@ fn mark_specks(
     reach: usize,
     k: usize,
     plane: &mut [u32],
+    buf: &mut [u8],
 ) {
     let n = w.min(m.len()).min(tmp.len());
     if n == 0 {
         return;
     }
     tmp[..n].copy_from_slice(&m[..n]);
-    hfilter::<true>(&tmp[..n], reach, &mut m[..n]);
+    hfilter::<true>(&tmp[..n], reach, &mut m[..n], buf);
     let bit = TAINT << (16 * k);
     let (y0, y1) = (y.saturating_sub(reach), (y + reach).min(h - 1));
     // snow is sparse: only 16-column spans holding a mark touch the plane's rows
@@ -655,8 +676,68 @@ fn mark_specks(
     }
 }
 
+/// Largest radius [`hfilter`]'s doubling path takes (the despeckle radius and the
+/// marks' reach, smoothing radius + 1, are at most 7).
+pub const HFILTER_R: usize = 8;
+
+/// Scratch bytes [`hfilter`] needs for its doubling path on rows `w` wide.
+pub const fn hfilter_bytes(w: usize) -> usize {
+    2 * (w + 2 * HFILTER_R)
+}
+
 /// Horizontal min (`MAX` = false) or max filter of radius `r`, borders replicated.
-fn hfilter<const MAX: bool>(src: &[u8], r: usize, dst: &mut [u8]) {
+///
+/// Min and max are idempotent, so a window of L = 2r + 1 is the pick over two
+/// overlapping windows of the largest power of two P ≤ L, and those are built by
+/// doubling (windows of 2, 4, …, P): ⌈log₂ L⌉ + 1 passes instead of 2r. The row is
+/// padded with its replicated borders in `buf` (at least [`hfilter_bytes`]), so no
+/// border case remains. Same result as [`hfilter_direct`], which runs when `buf` is
+/// shorter or `r` exceeds [`HFILTER_R`].
+fn hfilter<const MAX: bool>(src: &[u8], r: usize, dst: &mut [u8], buf: &mut [u8]) {
+    let w = src.len().min(dst.len());
+    if w == 0 {
+        return;
+    }
+    let len = w + 2 * HFILTER_R;
+    if r > HFILTER_R || buf.len() < 2 * len {
+        hfilter_direct::<MAX>(src, r, dst);
+        return;
+    }
+    let pick = |a: u8, b: u8| if MAX { a.max(b) } else { a.min(b) };
+    let (a, b) = buf.split_at_mut(len);
+    let b = &mut b[..len];
+    // the row at HFILTER_R.., HFILTER_R replicated border bytes either side (fixed
+    // lengths: plain stores, no memset calls)
+    a[..HFILTER_R].copy_from_slice(&[src[0]; HFILTER_R]);
+    a[HFILTER_R..HFILTER_R + w].copy_from_slice(&src[..w]);
+    a[HFILTER_R + w..].copy_from_slice(&[src[w - 1]; HFILTER_R]);
+    // padded columns −r .. w + r
+    let m = w + 2 * r;
+    let base = HFILTER_R - r;
+    let win = 2 * r + 1;
+    let mut p2 = 1;
+    while 2 * p2 <= win {
+        p2 *= 2;
+    }
+    // doubling: after the pass with step s, cur[i] = pick over padded[i .. i + 2s)
+    let (mut cur, mut nxt): (&mut [u8], &mut [u8]) = (&mut a[base..base + m], &mut b[..m]);
+    let mut s = 1;
+    while s < p2 {
+        for ((o, &u), &v) in nxt[..m - s].iter_mut().zip(&cur[..m - s]).zip(&cur[s..m]) {
+            *o = pick(u, v);
+        }
+        core::mem::swap(&mut cur, &mut nxt);
+        s *= 2;
+    }
+    // window [i, i + win) = [i, i + p2) ∪ [i + win − p2, i + win)
+    let q = win - p2;
+    for ((o, &u), &v) in dst[..w].iter_mut().zip(&cur[..w]).zip(&cur[q..q + w]) {
+        *o = pick(u, v);
+    }
+}
+
+/// [`hfilter`] directly: 2r + 1 shifted slices, borders one by one.
+fn hfilter_direct<const MAX: bool>(src: &[u8], r: usize, dst: &mut [u8]) {
     let w = src.len().min(dst.len());
     let pick = |a: u8, b: u8| if MAX { a.max(b) } else { a.min(b) };
     if w <= 2 * r {
@@ -761,6 +842,23 @@ mod tests {
                     rb[i]
                 );
                 assert_eq!(plane[i] & (TAINT | TAINT << 16), 0);
+            }
+        }
+    }
+
+    #[test]
+    fn doubling_min_max_filter_equals_the_direct_filter() {
+        for w in (1..40).chain([255, 340, 513, 700]) {
+            let src = noise(w, w as u32);
+            for r in 0..=HFILTER_R + 1 {
+                let (mut a, mut b) = (TestBuf::new(0u8, w), TestBuf::new(0u8, w));
+                let mut buf = TestBuf::new(0u8, hfilter_bytes(w));
+                hfilter::<false>(&src, r, &mut a, &mut buf);
+                hfilter_direct::<false>(&src, r, &mut b);
+                assert_eq!(&a[..], &b[..], "min w {w} r {r}");
+                hfilter::<true>(&src, r, &mut a, &mut buf);
+                hfilter_direct::<true>(&src, r, &mut b);
+                assert_eq!(&a[..], &b[..], "max w {w} r {r}");
             }
         }
     }
