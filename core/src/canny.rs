@@ -33,6 +33,21 @@
 //!    stack (in the word scratch, capacity w·h) can never overflow: exact, no recursion,
 //!    no truncation.
 //!
+//! **Half-resolution grid** (`decimate` = 2, not the default). A σ = 3 Gaussian passes
+//! about 10⁻⁵ at 0.25 cycles/px, so the smoothed image is sampled at every second pixel
+//! with nothing lost: the horizontal pass computes only the even columns, the vertical
+//! pass only the even rows (the same values as the full pass there, one sample past an
+//! even-sized frame), 3/8 of the multiply-adds. The gradient (a 7-tap derivative from
+//! quintic interpolation, in the Sobel's units: see [`gradient_half`]), the suppression,
+//! the thresholds and the hysteresis then run on a quarter of the pixels; the
+//! suppression also fits a parabola across each maximum and rounds its vertex to a
+//! full-resolution pixel, and the hysteresis follows only steps along both pixels' edges
+//! (two half-grid samples are 2 px apart). [`upsample`] writes the full-resolution map
+//! with the pixels between chain neighbours filled, so the Hough stage sees chains as
+//! dense as before. Frames smaller than [`HALF_MIN_SIDE`] run at full resolution.
+//! Agreement with scikit-image and the detector's quality on clips are lower than at
+//! full resolution (`docs/detector.md`, "Speed"), which is why it is an option.
+//!
 //! **Output.** One byte per pixel: 0, or [`EDGE`] | d where d (6 bits) is the gradient
 //! direction modulo 180° in 64 bins of 2.8125° (bin 0 = gradient along ±x, bin 32 =
 //! along ±y). The Hough stage votes only near that direction.
@@ -44,8 +59,9 @@
 //! **Cost.** For σ = 3 at 340x185 (x86-64, SSE2, `valgrind --tool=callgrind`, see
 //! `docs/detector.md`): smoothing 71 instructions per pixel (2·13 multiply-adds, four
 //! taps per pass over a 64-column chunk), the gradient with the suppression and the
-//! threshold histogram 78, the threshold select 8, the hysteresis 17. Work is bounded
-//! by the frame size whatever it holds.
+//! threshold histogram 78, the threshold select 8, the hysteresis 17. On the half grid
+//! the whole Canny costs about half as many instructions (`docs/detector.md`). Work is
+//! bounded by the frame size whatever it holds.
 //!
 //! **Accuracy.** Agrees with `skimage.feature.canny(sigma=3, low, high)` on real frames
 //! (fixtures in `fixtures/canny/`, checked by `tests/tests/canny_fixture.rs`): ≥ 97% of
@@ -93,6 +109,10 @@ pub struct CannyParams {
     pub low: f32,
     /// Absolute high threshold.
     pub high: f32,
+    /// 1: every step at full resolution; 2: the smoothed image is sampled at every
+    /// second pixel and the gradient, suppression, thresholds and hysteresis run on that
+    /// half-resolution grid (see the module doc).
+    pub decimate: u8,
 }
 
 impl CannyParams {
@@ -104,6 +124,7 @@ impl CannyParams {
         ratio: 0.4,
         low: 2.0,
         high: 5.0,
+        decimate: 1,
     };
 
     /// Fixed thresholds, as `skimage.feature.canny(sigma, low, high)` takes them.
@@ -115,6 +136,15 @@ impl CannyParams {
             ratio: 0.4,
             low,
             high,
+            decimate: Self::DEFAULT.decimate,
+        }
+    }
+
+    /// The same settings at decimation `d` (1 or 2).
+    pub const fn with_decimate(self, d: u8) -> Self {
+        Self {
+            decimate: d,
+            ..self
         }
     }
 }
@@ -173,7 +203,9 @@ pub struct CannyStats {
 
 /// `u32` scratch words [`canny`] needs for a `w`×`h` frame: w·h for the smoothed image
 /// (later the magnitudes, then the hysteresis stack) plus room for the row buffers and
-/// two small histograms, at least half a frame: exactly 1.5·w·h for every preset.
+/// two small histograms, at least half a frame: exactly 1.5·w·h for every preset. The
+/// half-resolution grid needs about w·h (four quarter frames and rows), less than that
+/// for the three presets, so their scratch is unchanged.
 pub const fn scratch_words(w: usize, h: usize) -> usize {
     let n = w * h;
     let half = n.div_ceil(2);
@@ -182,7 +214,13 @@ pub const fn scratch_words(w: usize, h: usize) -> usize {
     let grad = 5 * w + 512;
     let b = if ring > row { ring } else { row };
     let b = if grad > b { grad } else { b };
-    n + if b > half { b } else { half }
+    let full = n + if b > half { b } else { half };
+    let dec = half_scratch_words(w, h);
+    if dec > full {
+        dec
+    } else {
+        full
+    }
 }
 
 /// The normalised Gaussian taps w[0..=r] for σ, and r.
@@ -492,7 +530,7 @@ fn gradient(
                 win(m, (y - 1) * w, w),
             );
             if let Some(s) = sec.get_mut((y - 2) * w..(y - 1) * w) {
-                nms_row(u, c, d, s, keep, &dirs);
+                nms_row::<false>(u, c, d, s, keep, &dirs, &mut []);
             }
         }
         let (_, tail) = a.split_at_mut(y * w);
@@ -540,33 +578,7 @@ fn gradient(
         let Some(srow) = sec.get_mut(y * w..y * w + w) else {
             continue;
         };
-        // magnitude, then sector and weight
-        for ((o, &gx), &gy) in row.iter_mut().zip(gxb.iter()).zip(gyb.iter()) {
-            let (gx, gy) = (f(gx), f(gy));
-            *o = math::sqrt(gx * gx + gy * gy).to_bits();
-        }
-        for (((o, s), &gx), &gy) in row
-            .iter_mut()
-            .zip(srow.iter_mut())
-            .zip(gxb.iter())
-            .zip(gyb.iter())
-        {
-            let (gx, gy) = (f(gx), f(gy));
-            let mag = f(*o);
-            let mag = if mag >= MAG_MIN { mag } else { 0.0 };
-            let (sb, wq) = sector(gx, gy);
-            *o = (mag.to_bits() & !WMASK) | wq;
-            *s = sb | (wq >> (WBITS - 6)) as u8;
-        }
-        // positive f32 order like their bits
-        max_bits = row.iter().fold(max_bits, |m, &o| m.max(o & !WMASK));
-        if let Some(hist) = hist.as_deref_mut() {
-            for &o in row.iter() {
-                if let Some(c) = hist.get_mut((o >> 23) as usize & 0xFF) {
-                    *c += 1;
-                }
-            }
-        }
+        magnitudes(row, srow, gxb, gyb, &mut max_bits, hist.as_deref_mut());
     }
     // the last inner row, then the border rows (never edges)
     if h >= 3 {
@@ -577,7 +589,7 @@ fn gradient(
             win(m, (h - 1) * w, w),
         );
         if let Some(s) = sec.get_mut((h - 2) * w..(h - 1) * w) {
-            nms_row(u, c, d, s, keep, &dirs);
+            nms_row::<false>(u, c, d, s, keep, &dirs, &mut []);
         }
     }
     for y in [0, h - 1] {
@@ -588,6 +600,53 @@ fn gradient(
     f(max_bits)
 }
 
+/// One row of step 2's output from its gx, gy (f32 bits): `row` gets the magnitudes
+/// (below [`MAG_MIN`] as 0) with the interpolation weight in the low bits, `srow` the
+/// sector bytes with the weight's top 6 bits; `max_bits` the running maximum and `hist`
+/// the f32 exponents' counts.
+#[inline(always)]
+fn magnitudes(
+    row: &mut [u32],
+    srow: &mut [u8],
+    gxb: &[u32],
+    gyb: &[u32],
+    max_bits: &mut u32,
+    hist: Option<&mut [u32]>,
+) {
+    for ((o, &gx), &gy) in row.iter_mut().zip(gxb.iter()).zip(gyb.iter()) {
+        let (gx, gy) = (f(gx), f(gy));
+        *o = math::sqrt(gx * gx + gy * gy).to_bits();
+    }
+    for (((o, s), &gx), &gy) in row
+        .iter_mut()
+        .zip(srow.iter_mut())
+        .zip(gxb.iter())
+        .zip(gyb.iter())
+    {
+        let (gx, gy) = (f(gx), f(gy));
+        let mag = f(*o);
+        let mag = if mag >= MAG_MIN { mag } else { 0.0 };
+        let (sb, wq) = sector(gx, gy);
+        *o = (mag.to_bits() & !WMASK) | wq;
+        *s = sb | (wq >> (WBITS - 6)) as u8;
+    }
+    // positive f32 order like their bits
+    *max_bits = row.iter().fold(*max_bits, |m, &o| m.max(o & !WMASK));
+    if let Some(hist) = hist {
+        for &o in row.iter() {
+            if let Some(c) = hist.get_mut((o >> 23) as usize & 0xFF) {
+                *c += 1;
+            }
+        }
+    }
+}
+
+/// 2 bits of a rounded offset in [−1, 1]: 1 = +1, 2 = −1, 0 = 0.
+#[inline(always)]
+fn sub_code(v: f32) -> u32 {
+    (v >= 0.5) as u32 | (((v <= -0.5) as u32) << 1)
+}
+
 /// Non-maximum suppression of one inner row (skimage's bilinear rule), before the
 /// thresholds are known: `u`, `c`, `d` are the stored words (magnitude | weight) of rows
 /// y − 1, y, y + 1 and `sec` row y's sector bytes, replaced by [`WEAK`] | direction
@@ -595,8 +654,22 @@ fn gradient(
 /// two pixels the gradient points to, on both sides, and 0 elsewhere (the border
 /// columns too). Branch-free over the row (the neighbours are chosen by masks, so it
 /// vectorises); `keep` is a row of scratch words.
+///
+/// With `SUB`, `off` (row y's bytes) also receives the sub-pixel position of each kept
+/// maximum, for the half-resolution grid (see [`canny_half`]): the vertex of the parabola
+/// through the magnitudes on the − side, the pixel and the + side, 2t (in [−1, 1] at a
+/// maximum, in full-resolution pixels) along the interpolation direction, rounded to
+/// a full-resolution pixel: bit 0 = x + 1, bit 1 = x − 1, bit 2 = y + 1, bit 3 = y − 1.
 #[inline]
-fn nms_row(u: &[u32], c: &[u32], d: &[u32], sec: &mut [u8], keep: &mut [u32], dirs: &[u8; 256]) {
+fn nms_row<const SUB: bool>(
+    u: &[u32],
+    c: &[u32],
+    d: &[u32],
+    sec: &mut [u8],
+    keep: &mut [u32],
+    dirs: &[u8; 256],
+    off: &mut [u8],
+) {
     let w = sec.len();
     if w < 3 || u.len() < w || c.len() < w || d.len() < w || keep.len() < w {
         sec.iter_mut().for_each(|e| *e = 0);
@@ -633,6 +706,19 @@ fn nms_row(u: &[u32], c: &[u32], d: &[u32], sec: &mut [u8], keep: &mut [u32], di
         #[allow(clippy::neg_cmp_op_on_partial_ord)]
         let kept = (m > 0.0) & !(c_plus > m) & !(c_minus > m);
         *k = kept as u32;
+        if SUB {
+            // parabola vertex: 2t = (c− − c+) / (c+ + c− − 2m), |2t| ≤ 1 at a maximum
+            let den = (c_plus + c_minus - 2.0 * m).min(-1e-30);
+            let t2 = ((c_minus - c_plus) / den).clamp(-1.0, 1.0);
+            let minor = if same { t2 * wgt } else { -(t2 * wgt) };
+            let (ma, mi) = (sub_code(t2), sub_code(minor));
+            let code = if major_y {
+                mi | (ma << 2)
+            } else {
+                ma | (mi << 2)
+            };
+            *k |= (code << 8) & (kept as u32).wrapping_neg();
+        }
     }
     let first = sec.first_mut();
     if let Some(e) = first {
@@ -641,9 +727,17 @@ fn nms_row(u: &[u32], c: &[u32], d: &[u32], sec: &mut [u8], keep: &mut [u32], di
     if let Some(e) = sec.last_mut() {
         *e = 0;
     }
+    if SUB {
+        off.iter_mut().for_each(|o| *o = 0);
+        if let Some(inner) = off.get_mut(1..w - 1) {
+            for (o, &k) in inner.iter_mut().zip(keep.get(1..w - 1).unwrap_or(&[])) {
+                *o = (k >> 8) as u8;
+            }
+        }
+    }
     if let Some(inner) = sec.get_mut(1..w - 1) {
         for (e, &k) in inner.iter_mut().zip(keep.get(1..w - 1).unwrap_or(&[])) {
-            *e = if k != 0 {
+            *e = if k & 1 != 0 {
                 WEAK | dirs.get(*e as usize).copied().unwrap_or(0)
             } else {
                 0
@@ -720,11 +814,30 @@ fn fast_atan_unit(t: f32) -> f32 {
     core::f32::consts::FRAC_PI_4 * t - t * (t - 1.0) * (0.2447 + 0.0663 * t)
 }
 
-/// Step 5: keeps the WEAK/STRONG pixels of `edges` 8-connected to a STRONG one (as
-/// [`EDGE`] | direction) and clears the rest; returns the number kept. `stack` must hold
-/// one word per pixel of `edges`, and no candidate may lie on the frame's border.
+/// Step 5 at full resolution: 8-connected hysteresis (see [`hysteresis_with`]).
 #[inline(never)]
 fn hysteresis(edges: &mut [u8], w: usize, stack: &mut [u32]) -> u32 {
+    hysteresis_with::<false>(edges, w, stack)
+}
+
+/// True when a step in direction bin `step` (0 = along x, 32 = along y, of
+/// [`DIR_BINS`] over 180°) runs along an edge whose gradient is in bin `dir`: within
+/// 60° of the edge's tangent. On the half grid two samples are 2 px apart, so an
+/// 8-neighbour across an edge (a weak chain ending beside a strong one, 2 px off in the
+/// full frame) would join chains the full-resolution hysteresis keeps apart; the half
+/// grid's hysteresis follows only steps along both pixels' edges.
+#[inline]
+fn along(step: u8, dir: u8) -> bool {
+    let tangent = (dir + 32) % 64;
+    let d = step.wrapping_sub(tangent) % 64;
+    d.min(64 - d) <= 21
+}
+
+/// Step 5 (with `ALONG`, the half grid's rule: see [`along`]): keeps the WEAK/STRONG pixels of `edges` 8-connected to a STRONG one (as
+/// [`EDGE`] | direction) and clears the rest; returns the number kept. `stack` must hold
+/// one word per pixel of `edges`, and no candidate may lie on the frame's border.
+#[inline(always)]
+fn hysteresis_with<const ALONG: bool>(edges: &mut [u8], w: usize, stack: &mut [u32]) -> u32 {
     let n = edges.len();
     let mut stack_len = 0usize;
     // 8 pixels at a time: a group where no byte has bit 7 (STRONG, or already an edge)
@@ -749,18 +862,23 @@ fn hysteresis(edges: &mut [u8], w: usize, stack: &mut [u32]) -> u32 {
             while stack_len > 0 {
                 stack_len -= 1;
                 let p = stack.get(stack_len).copied().unwrap_or(0) as usize;
-                for q in [
-                    p.wrapping_sub(w + 1),
-                    p.wrapping_sub(w),
-                    p.wrapping_sub(w - 1),
-                    p.wrapping_sub(1),
-                    p + 1,
-                    p + w - 1,
-                    p + w,
-                    p + w + 1,
+                let dp = edges.get(p).map_or(0, |&e| direction(e));
+                // the step to each neighbour as a direction bin (0 = along x, 32 = y)
+                for (q, step) in [
+                    (p.wrapping_sub(w + 1), 16u8),
+                    (p.wrapping_sub(w), 32),
+                    (p.wrapping_sub(w - 1), 48),
+                    (p.wrapping_sub(1), 0),
+                    (p + 1, 0),
+                    (p + w - 1, 48),
+                    (p + w, 32),
+                    (p + w + 1, 16),
                 ] {
                     let Some(e) = edges.get_mut(q) else { continue };
                     let st = *e & STATE_MASK;
+                    if ALONG && !(along(step, dp) && along(step, direction(*e))) {
+                        continue;
+                    }
                     if st == WEAK || st == STRONG {
                         *e |= EDGE;
                         // every pixel is pushed at most once, so stack_len < n ≤ stack.len()
@@ -781,6 +899,509 @@ fn hysteresis(edges: &mut [u8], w: usize, stack: &mut [u32]) -> u32 {
         *e = if keep { *e } else { 0 };
     }
     count
+}
+
+/// Samples of the half-resolution grid along a side of n pixels: every even coordinate
+/// up to n (one past the frame when n is even, so that the last inner pixel n − 2 is
+/// an inner sample of the half grid too).
+pub const fn half_len(n: usize) -> usize {
+    n / 2 + 1
+}
+
+/// Sum of the taps centred at x (possibly outside the frame) that land in [0, n).
+fn weight_inside(k: &[f32; R_MAX + 1], r: usize, x: usize, n: usize) -> f32 {
+    let mut s = if x < n { k[0] } else { 0.0 };
+    for (d, &kd) in k.iter().enumerate().take(r + 1).skip(1) {
+        if x >= d && x - d < n {
+            s += kd;
+        }
+        if x + d < n {
+            s += kd;
+        }
+    }
+    s
+}
+
+/// Smallest frame side run at half resolution; smaller frames run at full resolution
+/// whatever `decimate` says.
+pub const HALF_MIN_SIDE: usize = 16;
+
+/// Words of one scratch row region of the half-resolution path.
+const fn half_rows(w: usize) -> usize {
+    let a = w + 2 * R_MAX + 6;
+    let b = 4 * half_len(w) + 4;
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `u32` words the half-resolution path needs: the horizontal pass (≤ 2 half frames),
+/// the smoothed half frame, its magnitudes, row buffers and two histograms.
+const fn half_scratch_words(w: usize, h: usize) -> usize {
+    4 * half_len(w) * half_len(h) + half_rows(w) + 512
+}
+
+/// `e[j0 + (p ± d) / 2 ..]` (d even) or `o[j0 + (p ± d − 1) / 2 ..]` (d odd): the padded
+/// row's samples 2j + p ± d for the outputs j0.. of the half-resolution pass, m long.
+#[inline(always)]
+fn taps_at<'a>(
+    e: &'a [u32],
+    o: &'a [u32],
+    p: usize,
+    d: usize,
+    j0: usize,
+    m: usize,
+) -> (&'a [u32], &'a [u32]) {
+    if d % 2 == 0 {
+        (win(e, j0 + (p - d) / 2, m), win(e, j0 + (p + d) / 2, m))
+    } else {
+        (
+            win(o, j0 + (p - d - 1) / 2, m),
+            win(o, j0 + (p + d - 1) / 2, m),
+        )
+    }
+}
+
+/// Step 1 at half resolution: `s[..w2·h2]` gets the smoothed image at the even columns
+/// of the even rows, the values [`smooth`] gives there (the same taps and border
+/// renormalisation, summed in another order). The horizontal pass computes only the
+/// even columns of every row into `tmp` (h·w2 words) from the even and odd samples of
+/// the zero-padded row (`eo`), so every tap reads a contiguous slice; the vertical pass
+/// computes only the even rows. 3/8 of the full pass's multiply-adds.
+#[inline(never)]
+fn smooth_half(
+    img: &[u8],
+    w: usize,
+    h: usize,
+    sigma: f32,
+    s: &mut [u32],
+    tmp: &mut [u32],
+    eo: &mut [u32],
+) {
+    let (k, r) = kernel(sigma);
+    let (w2, h2) = (half_len(w), half_len(h));
+    let p = r + (r & 1); // even left padding: output j is padded sample 2j + p
+    let len = (w + 2 * p).div_ceil(2) + 1;
+    let (Some(img), Some(tmp), Some(s)) = (
+        img.get(..w * h),
+        tmp.get_mut(..w2 * h),
+        s.get_mut(..w2 * h2),
+    ) else {
+        return;
+    };
+    let Some(eo) = eo.get_mut(..2 * len) else {
+        return;
+    };
+    // 1 / (weight inside) of the border columns x < r (by x) and x > w − 1 − r (by w − x)
+    let mut lscale = [1.0f32; R_MAX + 2];
+    let mut rscale = [1.0f32; R_MAX + 2];
+    for (x, c) in lscale.iter_mut().enumerate().take(r) {
+        *c = 1.0 / weight_inside(&k, r, x, w);
+    }
+    for (d, c) in rscale.iter_mut().enumerate().take(r + 2) {
+        *c = 1.0 / weight_inside(&k, r, w.saturating_sub(d), w);
+    }
+    let mut acc = [0.0f32; CH];
+    // the padding stays zero: every row rewrites the same samples
+    eo.iter_mut().for_each(|v| *v = 0);
+    // border columns to renormalise: j < jl (x < r) and j ≥ jr (x + r ≥ w)
+    let jl = r.div_ceil(2).min(w2);
+    let jr = w.saturating_sub(r).div_ceil(2).clamp(jl, w2);
+    for (src, dst) in img.chunks_exact(w).zip(tmp.chunks_exact_mut(w2)) {
+        let (e, o) = eo.split_at_mut(len);
+        // padded sample q = x + p: even q into e[q / 2], odd into o[q / 2] (p is even)
+        let (pe, po) = (
+            e.get_mut(p / 2..).unwrap_or(&mut []),
+            o.get_mut(p / 2..).unwrap_or(&mut []),
+        );
+        let pairs = src.chunks_exact(2);
+        let last = pairs.remainder().first().copied();
+        let n_pairs = pairs.len();
+        for ((pair, ve), vo) in pairs.zip(pe.iter_mut()).zip(po.iter_mut()) {
+            if let [a, b] = *pair {
+                *ve = (a as f32).to_bits();
+                *vo = (b as f32).to_bits();
+            }
+        }
+        if let (Some(a), Some(ve)) = (last, pe.get_mut(n_pairs)) {
+            *ve = (a as f32).to_bits();
+        }
+        let (e, o): (&[u32], &[u32]) = (e, o);
+        for (ci, out) in dst.chunks_mut(CH).enumerate() {
+            let j0 = ci * CH;
+            let m = out.len();
+            let acc = &mut acc[..m];
+            for (a, &c) in acc.iter_mut().zip(win(e, j0 + p / 2, m)) {
+                *a = k[0] * f(c);
+            }
+            let mut d = 1;
+            while d + 3 <= r {
+                let t = |j: usize| taps_at(e, o, p, d + j, j0, m);
+                let (t0, t1, t2, t3) = (t(0), t(1), t(2), t(3));
+                let kd = k.get(d..d + 4).unwrap_or(&[0.0; 4]);
+                taps4(acc, kd, [t0.0, t1.0, t2.0, t3.0], [t0.1, t1.1, t2.1, t3.1]);
+                d += 4;
+            }
+            for (d, &kd) in k.iter().enumerate().take(r + 1).skip(d) {
+                let (lo, hi) = taps_at(e, o, p, d, j0, m);
+                for ((a, &l), &h) in acc.iter_mut().zip(lo).zip(hi) {
+                    *a += kd * (f(l) + f(h));
+                }
+            }
+            for (o, &v) in out.iter_mut().zip(acc.iter()) {
+                *o = v.to_bits();
+            }
+        }
+        // border columns renormalised as in `smooth` (even columns only, up to x = w)
+        for (j, o) in dst.iter_mut().enumerate().take(jl) {
+            *o = (f(*o) * lscale.get(2 * j).copied().unwrap_or(1.0)).to_bits();
+        }
+        for (j, o) in dst.iter_mut().enumerate().skip(jr) {
+            let sc = rscale.get(w.saturating_sub(2 * j)).copied().unwrap_or(1.0);
+            *o = (f(*o) * sc).to_bits();
+        }
+    }
+    // vertical pass: even rows only, from the whole horizontal pass
+    let tmp: &[u32] = tmp;
+    for (i, out_row) in s.chunks_exact_mut(w2).enumerate() {
+        let y = 2 * i;
+        let scale = 1.0 / weight_inside(&k, r, y, h);
+        for (ci, out) in out_row.chunks_mut(CH).enumerate() {
+            let x0 = ci * CH;
+            let m = out.len();
+            let acc = &mut acc[..m];
+            // the last sample of an even-sized frame lies one row outside it
+            acc.iter_mut().for_each(|a| *a = 0.0);
+            if y < h {
+                for (a, &c) in acc.iter_mut().zip(win(tmp, y * w2 + x0, m)) {
+                    *a = k[0] * f(c);
+                }
+            }
+            let mut d0 = 1;
+            if y >= r && y + r < h {
+                while d0 + 3 <= r {
+                    let up = |j: usize| win(tmp, (y - d0 - j) * w2 + x0, m);
+                    let dn = |j: usize| win(tmp, (y + d0 + j) * w2 + x0, m);
+                    let kd = k.get(d0..d0 + 4).unwrap_or(&[0.0; 4]);
+                    taps4(
+                        acc,
+                        kd,
+                        [up(0), up(1), up(2), up(3)],
+                        [dn(0), dn(1), dn(2), dn(3)],
+                    );
+                    d0 += 4;
+                }
+            }
+            for (d, &kd) in k.iter().enumerate().take(r + 1).skip(d0) {
+                let up = (y >= d && y - d < h).then(|| win(tmp, (y - d) * w2 + x0, m));
+                let dn = (y + d < h).then(|| win(tmp, (y + d) * w2 + x0, m));
+                match (up, dn) {
+                    (Some(u), Some(v)) => {
+                        for ((a, &p), &q) in acc.iter_mut().zip(u).zip(v) {
+                            *a += kd * (f(p) + f(q));
+                        }
+                    }
+                    (Some(u), None) | (None, Some(u)) => {
+                        for (a, &p) in acc.iter_mut().zip(u) {
+                            *a += kd * f(p);
+                        }
+                    }
+                    (None, None) => {}
+                }
+            }
+            for (o, &v) in out.iter_mut().zip(acc.iter()) {
+                *o = (v * scale).to_bits();
+            }
+        }
+    }
+}
+
+/// The half grid's derivative of the cross-smoothed samples j − 3 .. j + 3 (f32 bits;
+/// see [`gradient_half`]), in Sobel units: (175·(b1 − a1) − 28·(b2 − a2) + 3·(b3 − a3))
+/// / 256, with the cross smoothing's 1/4.
+#[inline(always)]
+fn diff7(a3: u32, a2: u32, a1: u32, b1: u32, b2: u32, b3: u32) -> f32 {
+    (175.0 * (f(b1) - f(a1)) - 28.0 * (f(b2) - f(a2)) + 3.0 * (f(b3) - f(a3))) * (1.0 / 1024.0)
+}
+
+/// Step 2 at half resolution: gradient magnitudes (as [`gradient`] stores them) of the
+/// half frame `s` (w2·h2) into `mags`, sector bytes into `sec`, in the full-resolution
+/// Sobel's units. The half frame holds the smoothed image at every second pixel; the
+/// Sobel at an even pixel needs its odd neighbours, which quintic interpolation gives
+/// (S(2j ± 1) from six half-resolution samples, exact for quintics), so
+///
+/// - the difference S(x + 1) − S(x − 1) is (175·(s[j+1] − s[j−1]) − 28·(s[j+2] − s[j−2])
+///   + 3·(s[j+3] − s[j−3])) / 256,
+/// - the cross smoothing [1, 2, 1] (variance ½ px²) is [1, 14, 1] / 4 over half-resolution
+///   neighbours (the same variance, the same sum 4).
+///
+/// Against the Sobel at the same pixels, on steps at 0–45° and sub-pixel offsets
+/// smoothed by σ = 3: within 0.5% wherever the magnitude is above half its peak (σ = 2:
+/// 2.7%); the cubic (5-tap) difference gave 1.1% (σ = 2: 3.9%). Outside the half frame
+/// samples replicate the border. `cx` (w2·h2) holds the cross-smoothed rows, `rows`
+/// gx, gy and the cross-smoothed column row (3·w2); the half frame is w2 x h2.
+#[inline(never)]
+fn gradient_half(
+    s: &[u32],
+    cx: &mut [u32],
+    mags: &mut [u32],
+    sec: &mut [u8],
+    rows: &mut [u32],
+    (w2, h2): (usize, usize),
+    mut hist: Option<&mut [u32]>,
+) -> f32 {
+    let n2 = w2 * h2;
+    let (Some(s), Some(cx), Some(mags), Some(sec)) = (
+        s.get(..n2),
+        cx.get_mut(..n2),
+        mags.get_mut(..n2),
+        sec.get_mut(..n2),
+    ) else {
+        return 0.0;
+    };
+    let (gxb, rest) = rows.split_at_mut(w2.min(rows.len()));
+    let (gyb, rest) = rest.split_at_mut(w2.min(rest.len()));
+    let cy = rest.get_mut(..w2).unwrap_or(&mut []);
+    let n = w2 - 6;
+    // cross smoothing along x of every row
+    for (src, dst) in s.chunks_exact(w2).zip(cx.chunks_exact_mut(w2)) {
+        for ((o, &l), (&c, &r)) in dst
+            .iter_mut()
+            .skip(1)
+            .zip(src)
+            .zip(src.iter().skip(1).zip(src.iter().skip(2)))
+        {
+            *o = (f(l) + 14.0 * f(c) + f(r)).to_bits();
+        }
+        for x in [0, w2 - 1] {
+            let at = |x: usize| src.get(x).map_or(0.0, |&v| f(v));
+            let (l, r) = (at(x.saturating_sub(1)), at((x + 1).min(w2 - 1)));
+            if let Some(o) = dst.get_mut(x) {
+                *o = (l + 14.0 * at(x) + r).to_bits();
+            }
+        }
+    }
+    let cx: &[u32] = cx;
+    let mut max_bits = 0u32;
+    let clamp = |i: isize| i.clamp(0, h2 as isize - 1) as usize;
+    for (i, (mrow, srow)) in mags
+        .chunks_exact_mut(w2)
+        .zip(sec.chunks_exact_mut(w2))
+        .enumerate()
+    {
+        let ii = i as isize;
+        let srow_at = |d: isize| win(s, clamp(ii + d) * w2, w2);
+        let cx_at = |d: isize| win(cx, clamp(ii + d) * w2, w2);
+        // cross smoothing along y of this row
+        let (up, mid, dn) = (srow_at(-1), srow_at(0), srow_at(1));
+        for (o, ((&u, &c), &d)) in cy.iter_mut().zip(up.iter().zip(mid).zip(dn)) {
+            *o = (f(u) + 14.0 * f(c) + f(d)).to_bits();
+        }
+        // gy from the cross-smoothed rows i ± 1, i ± 2, i ± 3
+        let (u3, u2, u1) = (cx_at(-3), cx_at(-2), cx_at(-1));
+        let (d1, d2, d3) = (cx_at(1), cx_at(2), cx_at(3));
+        let ups = u3.iter().zip(u2).zip(u1);
+        let dns = d1.iter().zip(d2).zip(d3);
+        for (g, (((&a3, &a2), &a1), ((&b1, &b2), &b3))) in gyb.iter_mut().zip(ups.zip(dns)) {
+            *g = diff7(a3, a2, a1, b1, b2, b3).to_bits();
+        }
+        // gx from the cross-smoothed columns j ± 1, j ± 2, j ± 3
+        let cyr: &[u32] = cy;
+        let at = |j: usize| win(cyr, j, n);
+        let lefts = at(0).iter().zip(at(1)).zip(at(2));
+        let rights = at(4).iter().zip(at(5)).zip(at(6));
+        for (g, (((&a3, &a2), &a1), ((&b1, &b2), &b3))) in
+            gxb.iter_mut().skip(3).zip(lefts.zip(rights))
+        {
+            *g = diff7(a3, a2, a1, b1, b2, b3).to_bits();
+        }
+        for x in [0, 1, 2, w2 - 3, w2 - 2, w2 - 1] {
+            let at = |d: isize| {
+                let j = (x as isize + d).clamp(0, w2 as isize - 1) as usize;
+                cyr.get(j).copied().unwrap_or(0)
+            };
+            if let Some(g) = gxb.get_mut(x) {
+                *g = diff7(at(-3), at(-2), at(-1), at(1), at(2), at(3)).to_bits();
+            }
+        }
+        magnitudes(mrow, srow, gxb, gyb, &mut max_bits, hist.as_deref_mut());
+    }
+    f(max_bits)
+}
+
+/// Steps 3–5 share this: the local maxima of `sec` (WEAK | direction after the
+/// suppression) whose magnitude is below `low` are dropped, those from `high` become
+/// STRONG; branch-free, so it vectorises.
+#[inline]
+fn classify(sec: &mut [u8], mags: &[u32], low: f32, high: f32) {
+    for (e, &v) in sec.iter_mut().zip(mags.iter()) {
+        let m = mag_of(v);
+        // "skip when m < low", as the per-pixel rule: a NaN `low` keeps every maximum
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
+        let keep = (*e != 0) & !(m < low);
+        let state = if m >= high { STRONG } else { WEAK };
+        *e = if keep { (*e & 0x3F) | state } else { 0 };
+    }
+}
+
+/// The full-resolution edge map from the half-resolution one: `packed` holds, per half
+/// pixel, its edge byte and (bits 8..12) its sub-pixel code from [`nms_row`]. Each edge
+/// pixel (j, i) goes to (2j + dx, 2i + dy), and the pixels between it and each edge
+/// neighbour E, S (and SE, SW when neither of the two pixels beside that diagonal is an
+/// edge) are filled, so a chain stays 8-connected and about as dense as the
+/// full-resolution Canny's (the Hough votes and band walks count pixels); filled pixels
+/// take the direction of the pixel they start from. Returns the edge pixels written.
+#[inline(never)]
+fn upsample(packed: &[u32], w2: usize, h2: usize, edges: &mut [u8], w: usize, h: usize) -> u32 {
+    edges.iter_mut().for_each(|e| *e = 0);
+    let at = |k: usize| packed.get(k).copied().unwrap_or(0);
+    let pos = |j: usize, i: usize, v: u32| -> (isize, isize) {
+        let c = v >> 8;
+        let dx = (c & 1) as isize - ((c >> 1) & 1) as isize;
+        let dy = ((c >> 2) & 1) as isize - ((c >> 3) & 1) as isize;
+        (2 * j as isize + dx, 2 * i as isize + dy)
+    };
+    // the half grid reaches one pixel past an even-sized frame: positions are kept
+    // inside the full frame's border
+    let (xmax, ymax) = (w as isize - 2, h as isize - 2);
+    let mut set = |x: isize, y: isize, b: u8, over: bool| {
+        let (x, y) = (x.clamp(1, xmax), y.clamp(1, ymax));
+        if let Some(e) = edges.get_mut(y as usize * w + x as usize) {
+            if over || *e == 0 {
+                *e = b;
+            }
+        }
+    };
+    for i in 1..h2.saturating_sub(1) {
+        let row = packed.get(i * w2..(i + 1) * w2).unwrap_or(&[]);
+        for (j, &v) in row.iter().enumerate().take(w2 - 1).skip(1) {
+            if v == 0 {
+                continue;
+            }
+            let k = i * w2 + j;
+            let b = (v & 0xFF) as u8;
+            let (px, py) = pos(j, i, v);
+            set(px, py, b, true);
+            let (e, s, sw, wv) = (at(k + 1), at(k + w2), at(k + w2 - 1), at(k - 1));
+            let se = at(k + w2 + 1);
+            for (qj, qi, q, link) in [
+                (j + 1, i, e, e != 0),
+                (j, i + 1, s, s != 0),
+                (j + 1, i + 1, se, se != 0 && e == 0 && s == 0),
+                (j - 1, i + 1, sw, sw != 0 && wv == 0 && s == 0),
+            ] {
+                if !link {
+                    continue;
+                }
+                let (qx, qy) = pos(qj, qi, q);
+                let (dx, dy) = (qx - px, qy - py);
+                // P + round(t·(Q − P) / steps) for t in 1..steps (steps ≤ 4)
+                match dx.abs().max(dy.abs()) {
+                    2 => set(px + ((dx + 1) >> 1), py + ((dy + 1) >> 1), b, false),
+                    4 => {
+                        for t in 1..4 {
+                            set(
+                                px + ((2 * t * dx + 4) >> 3),
+                                py + ((2 * t * dy + 4) >> 3),
+                                b,
+                                false,
+                            );
+                        }
+                    }
+                    3 => {
+                        for t in 1..3 {
+                            let x = px + (2 * t * dx + 3).div_euclid(6);
+                            set(x, py + (2 * t * dy + 3).div_euclid(6), b, false);
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+    edges.iter().map(|&e| is_edge(e) as u32).sum()
+}
+
+/// [`canny`] at decimation 2 (frames of at least [`HALF_MIN_SIDE`] a side): steps 1–5
+/// on the half-resolution grid, then [`upsample`].
+fn canny_half(
+    img: &[u8],
+    w: usize,
+    h: usize,
+    params: &CannyParams,
+    words: &mut [u32],
+    edges: &mut [u8],
+) -> CannyStats {
+    let (w2, h2) = (half_len(w), half_len(h));
+    let n2 = w2 * h2;
+    let (a, rest) = words.split_at_mut((2 * n2).min(words.len()));
+    let (s, rest) = rest.split_at_mut(n2.min(rest.len()));
+    let (mags, rest) = rest.split_at_mut(n2.min(rest.len()));
+    let (rows, hists) = rest.split_at_mut(half_rows(w).min(rest.len()));
+    let (hist, hh) = hists.split_at_mut(256.min(hists.len()));
+    let hh = hh.get_mut(..256).unwrap_or(&mut []);
+    hist.iter_mut().for_each(|c| *c = 0);
+    // 1. smooth (the horizontal pass in `a`)
+    smooth_half(img, w, h, params.sigma, s, a, rows);
+    // 2. gradient (the cross-smoothed rows in `a`)
+    let (sec, off) = edges.split_at_mut(n2.min(edges.len()));
+    let max_magnitude = gradient_half(
+        s,
+        a,
+        mags,
+        sec,
+        rows,
+        (w2, h2),
+        params.auto.then_some(&mut *hist),
+    );
+    // 4. non-maximum suppression with the sub-pixel codes
+    let dirs = direction_table();
+    let keep = rows.get_mut(..w2).unwrap_or(&mut []);
+    for i in 1..h2 - 1 {
+        let m: &[u32] = mags;
+        let (u, c, d) = (
+            win(m, (i - 1) * w2, w2),
+            win(m, i * w2, w2),
+            win(m, (i + 1) * w2, w2),
+        );
+        let o = off.get_mut(i * w2..(i + 1) * w2).unwrap_or(&mut []);
+        if let Some(sr) = sec.get_mut(i * w2..(i + 1) * w2) {
+            nms_row::<true>(u, c, d, sr, keep, &dirs, o);
+        }
+    }
+    for i in [0, h2 - 1] {
+        if let Some(sr) = sec.get_mut(i * w2..(i + 1) * w2) {
+            sr.iter_mut().for_each(|e| *e = 0);
+        }
+    }
+    // 3. thresholds
+    let (low, high) = if params.auto {
+        let high = auto_high(mags, hist, hh, max_magnitude, params.not_edges);
+        (params.ratio * high, high)
+    } else {
+        (params.low, params.high)
+    };
+    classify(sec, mags, low, high);
+    // 5. hysteresis on the half grid (the stack in the smoothed frame's words)
+    hysteresis_with::<true>(sec, w2, s);
+    // the edge bytes and sub-pixel codes into words, then the full-resolution map
+    let packed = a.get_mut(..n2).unwrap_or(&mut []);
+    for ((p, &e), &o) in packed.iter_mut().zip(sec.iter()).zip(off.iter()) {
+        *p = if is_edge(e) {
+            e as u32 | ((o as u32) << 8)
+        } else {
+            0
+        };
+    }
+    let count = upsample(packed, w2, h2, edges, w, h);
+    CannyStats {
+        edge_pixels: count,
+        low,
+        high,
+        max_magnitude,
+    }
 }
 
 /// Runs Canny on `img` (`w`×`h`, row-major u8) into `edges` (one byte per pixel, see the
@@ -837,6 +1458,9 @@ pub fn canny(
     if w < 3 || h < 3 {
         return Ok(CannyStats::default());
     }
+    if params.decimate >= 2 && w >= HALF_MIN_SIDE && h >= HALF_MIN_SIDE {
+        return Ok(canny_half(img, w, h, params, words, edges));
+    }
     let (a, b) = words.split_at_mut(n);
     // 1. smooth
     smooth(img, w, h, sigma, a, b);
@@ -856,15 +1480,8 @@ pub fn canny(
         (params.low, params.high)
     };
     // 4. the local maxima (non-maximum suppression ran with the gradient, row by row)
-    // above `low` are kept, STRONG from `high`; branch-free, so it vectorises
-    for (e, &v) in edges.iter_mut().zip(mags.iter()) {
-        let m = mag_of(v);
-        // "skip when m < low", as the per-pixel rule: a NaN `low` keeps every maximum
-        #[allow(clippy::neg_cmp_op_on_partial_ord)]
-        let keep = (*e != 0) & !(m < low);
-        let state = if m >= high { STRONG } else { WEAK };
-        *e = if keep { (*e & 0x3F) | state } else { 0 };
-    }
+    // above `low` are kept, STRONG from `high`
+    classify(edges, mags, low, high);
     // 5. hysteresis: the stack reuses the magnitudes' words (no longer needed)
     let count = hysteresis(edges, w, a);
     Ok(CannyStats {
@@ -1005,22 +1622,136 @@ mod tests {
                 img[y * W + x] = 60;
             }
         }
-        let (e, s) = run(&img, &abs_p(2.0, 8.0));
-        for y in 1..H - 1 {
-            let cols: usize = (0..W).filter(|&x| is_edge(e[y * W + x])).count();
-            assert_eq!(cols, 1, "row {y}");
-            assert!(is_edge(e[y * W + 30]));
-            let d = direction(e[y * W + 30]);
-            assert!(d == 0 || d == 63, "direction bin {d}");
+        let mut peaks = [0.0f32; 2];
+        for (dec, peak) in [1u8, 2].into_iter().zip(peaks.iter_mut()) {
+            let (e, s) = run(&img, &abs_p(2.0, 8.0).with_decimate(dec));
+            // full resolution: every inner row; half: the inner rows of the half grid
+            // (full rows 2 ..= 2·(half_len(H) − 2), at most H − 2) and the rows filled
+            // between them
+            let last = (2 * (half_len(H) - 2)).min(H - 2);
+            let rows = if dec == 1 { 1..H - 1 } else { 2..last + 1 };
+            for y in 0..H {
+                let cols: usize = (0..W).filter(|&x| is_edge(e[y * W + x])).count();
+                assert_eq!(cols, rows.contains(&y) as usize, "decimate {dec} row {y}");
+            }
+            for y in rows.clone() {
+                assert!(is_edge(e[y * W + 30]));
+                let d = direction(e[y * W + 30]);
+                assert!(d == 0 || d == 63, "direction bin {d}");
+            }
+            assert_eq!(s.edge_pixels as usize, rows.len());
+            // the peak magnitude is 8c / (σ√(2π)) for a step of contrast c (≈ 0.5 px
+            // discretisation)
+            let want = 8.0 * 40.0 / (2.0 * math::sqrt(core::f32::consts::TAU));
+            assert!(
+                math::abs(s.max_magnitude - want) < 0.1 * want,
+                "{}",
+                s.max_magnitude
+            );
+            *peak = s.max_magnitude;
         }
-        assert_eq!(s.edge_pixels as usize, H - 2);
-        // the peak magnitude is 8c / (σ√(2π)) for a step of contrast c (≈ 0.5 px discretisation)
-        let want = 8.0 * 40.0 / (2.0 * math::sqrt(core::f32::consts::TAU));
+        // the half grid's derivative is in the Sobel's units: within 3% at σ = 2,
+        // 1% at σ = 3
         assert!(
-            math::abs(s.max_magnitude - want) < 0.1 * want,
-            "{}",
-            s.max_magnitude
+            math::abs(peaks[1] / peaks[0] - 1.0) < 0.03,
+            "full {} half {}",
+            peaks[0],
+            peaks[1]
         );
+        let p3 = CannyParams::absolute(3.0, 2.0, 8.0);
+        let full = run(&img, &p3.with_decimate(1)).1.max_magnitude;
+        let half = run(&img, &p3.with_decimate(2)).1.max_magnitude;
+        assert!(math::abs(half / full - 1.0) < 0.01, "σ 3: {full} {half}");
+    }
+
+    #[test]
+    fn half_grid_smoothing_equals_the_full_smoothing_at_its_samples() {
+        // even and odd sides: the half grid's last sample is one past an even side,
+        // where the renormalised kernel extends the frame
+        let mut s = 3u32;
+        let mut img = [0u8; W * H];
+        for v in img.iter_mut() {
+            s = s.wrapping_mul(1103515245).wrapping_add(12345);
+            *v = (s >> 23) as u8;
+        }
+        for (w, h, sigma) in [(W, H, 3.0f32), (W - 1, H - 1, 3.0), (W, H - 3, 2.5)] {
+            let img = &img[..w * h];
+            let mut full = [0u32; scratch_words(W, H)];
+            let (a, b) = full.split_at_mut(w * h);
+            smooth(img, w, h, sigma, a, b);
+            let (w2, h2) = (half_len(w), half_len(h));
+            let mut words = [0u32; scratch_words(W, H)];
+            let (tmp, rest) = words.split_at_mut(2 * w2 * h2);
+            let (sm, eo) = rest.split_at_mut(w2 * h2);
+            smooth_half(img, w, h, sigma, sm, tmp, eo);
+            for i in 0..h2 {
+                for j in 0..w2 {
+                    let got = f32::from_bits(sm[i * w2 + j]);
+                    let (x, y) = (2 * j, 2 * i);
+                    if x < w && y < h {
+                        let want = f32::from_bits(a[y * w + x]);
+                        assert!(
+                            math::abs(got - want) < 1e-3,
+                            "{w}x{h} ({x},{y}) {got} vs {want}"
+                        );
+                    } else {
+                        // outside: between the values of the frame
+                        assert!((0.0..=255.0).contains(&got), "{w}x{h} ({x},{y}) {got}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn half_grid_edges_follow_the_full_resolution_ones_within_a_pixel() {
+        // oblique steps and a disc on a noisy background, σ = 3, fixed thresholds
+        let mut img = [0u8; W * H];
+        let mut s = 11u32;
+        for y in 0..H {
+            for x in 0..W {
+                s = s.wrapping_mul(1103515245).wrapping_add(12345);
+                let (xf, yf) = (x as f32, y as f32);
+                let mut v = 40.0 + (s >> 28) as f32;
+                if xf * 0.8 - yf * 0.5 > 12.0 {
+                    v += 30.0;
+                }
+                if (xf - 18.0) * (xf - 18.0) + (yf - 30.0) * (yf - 30.0) < 100.0 {
+                    v += 25.0;
+                }
+                img[y * W + x] = v as u8;
+            }
+        }
+        let p = CannyParams::absolute(3.0, 2.0, 6.0);
+        let (full, _) = run(&img, &p.with_decimate(1));
+        let (half, st) = run(&img, &p.with_decimate(2));
+        let near = |m: &[u8; W * H], x: usize, y: usize| {
+            (y.saturating_sub(1)..=(y + 1).min(H - 1)).any(|yy| {
+                (x.saturating_sub(1)..=(x + 1).min(W - 1)).any(|xx| is_edge(m[yy * W + xx]))
+            })
+        };
+        let mut count = [(0usize, 0usize); 2];
+        for y in 0..H {
+            for x in 0..W {
+                for (k, (a, b)) in [(&full, &half), (&half, &full)].into_iter().enumerate() {
+                    if is_edge(a[y * W + x]) {
+                        count[k].1 += 1;
+                        count[k].0 += near(b, x, y) as usize;
+                    }
+                }
+                let e = half[y * W + x];
+                // every byte is 0 or an edge with its direction; none on the border
+                assert!(e == 0 || is_edge(e), "({x},{y}) {e:#x}");
+                if x == 0 || y == 0 || x == W - 1 || y == H - 1 {
+                    assert_eq!(e, 0, "border ({x},{y})");
+                }
+            }
+        }
+        assert_eq!(st.edge_pixels as usize, count[1].1);
+        for (hit, total) in count {
+            assert!(total > 60, "{count:?}");
+            assert!(hit as f32 >= 0.95 * total as f32, "{count:?}");
+        }
     }
 
     #[test]
@@ -1149,14 +1880,32 @@ mod tests {
             }
             let mut got = sec;
             let mut keep = [0u32; WW];
-            nms_row(
+            nms_row::<false>(
                 &m[..WW],
                 &m[WW..2 * WW],
                 &m[2 * WW..],
                 &mut got,
                 &mut keep,
                 &dirs,
+                &mut [],
             );
+            // the sub-pixel variant keeps the same pixels, with codes only on them
+            let mut got_sub = sec;
+            let mut off = [0xFFu8; WW];
+            nms_row::<true>(
+                &m[..WW],
+                &m[WW..2 * WW],
+                &m[2 * WW..],
+                &mut got_sub,
+                &mut keep,
+                &dirs,
+                &mut off,
+            );
+            assert_eq!(got, got_sub);
+            for (&g, &o) in got.iter().zip(&off) {
+                assert!(o & 0xF0 == 0 && (g != 0 || o == 0), "code {o:#x} on {g:#x}");
+                assert!(o & 3 != 3 && o & 12 != 12, "both signs in {o:#x}");
+            }
             let offs: [(usize, usize); 4] = [
                 (1, 1usize.wrapping_sub(WW)),
                 (WW, WW - 1),

@@ -95,6 +95,13 @@ impl Tunable for DetectParams {
             false,
         ),
         field(
+            "decimate",
+            "Canny grid: 1 full resolution; 2 gradient, suppression and hysteresis on every second pixel of the smoothed image",
+            1.0,
+            2.0,
+            true,
+        ),
+        field(
             "auto_thresholds",
             "1: Canny thresholds from the frame (MATLAB rule); 0: use low/high",
             0.0,
@@ -251,6 +258,7 @@ impl Tunable for DetectParams {
         Some(match name {
             "gamma_detect" => self.gamma_detect as f64,
             "sigma" => c.sigma as f64,
+            "decimate" => c.decimate as f64,
             "auto_thresholds" => c.auto as u8 as f64,
             "not_edges" => c.not_edges as f64,
             "threshold_ratio" => c.ratio as f64,
@@ -282,6 +290,7 @@ impl Tunable for DetectParams {
         match name {
             "gamma_detect" => self.gamma_detect = v,
             "sigma" => c.sigma = v,
+            "decimate" => c.decimate = value as u8,
             "auto_thresholds" => c.auto = value != 0.0,
             "not_edges" => c.not_edges = v,
             "threshold_ratio" => c.ratio = v,

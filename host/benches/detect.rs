@@ -247,7 +247,14 @@ fn main() {
         None => (synthetic_snow(), "synthetic snow (shared data absent)"),
     };
     let lines = with_structure(&snow);
-    let params = DetectParams::DEFAULT;
+    // `DETECT_DECIMATE=1|2` overrides the Canny grid (for the digests and DETECT_CALLS)
+    let mut params = DetectParams::DEFAULT;
+    if let Some(d) = std::env::var("DETECT_DECIMATE")
+        .ok()
+        .and_then(|v| v.parse::<u8>().ok())
+    {
+        params.canny.decimate = d;
+    }
     let mut words = vec![0u32; detect::scratch_words(W, H)];
     let mut bytes = vec![0u8; PIX];
     let mut out = Detections::new();
@@ -333,6 +340,11 @@ fn main() {
         },
         ..params
     };
+    let grid = |d: u8| DetectParams {
+        canny: params.canny.with_decimate(d),
+        ..params
+    };
+    let (dec1, dec2) = (grid(1), grid(2));
     let probe = snowline_core::geometry::Line::new(60.0, 70.0, 280.0, 105.0);
     // worst cases (tests/tests/detector.rs checks their counters)
     let mut s = 77u64;
@@ -380,6 +392,42 @@ fn main() {
             "detect, snow + structure",
             median_us(400, || {
                 detect::detect(black_box(img), &params, &mut words, &mut bytes, &mut out);
+            }),
+        ),
+        (
+            "detect, snow frame, decimate 1 (full resolution)",
+            median_us(400, || {
+                detect::detect(
+                    ImageView::new(black_box(&snow), W, H).unwrap(),
+                    &dec1,
+                    &mut words,
+                    &mut bytes,
+                    &mut out,
+                );
+            }),
+        ),
+        (
+            "detect, snow frame, decimate 2 (half grid)",
+            median_us(400, || {
+                detect::detect(
+                    ImageView::new(black_box(&snow), W, H).unwrap(),
+                    &dec2,
+                    &mut words,
+                    &mut bytes,
+                    &mut out,
+                );
+            }),
+        ),
+        (
+            "detect, snow + structure, decimate 1",
+            median_us(400, || {
+                detect::detect(black_box(img), &dec1, &mut words, &mut bytes, &mut out);
+            }),
+        ),
+        (
+            "detect, snow + structure, decimate 2",
+            median_us(400, || {
+                detect::detect(black_box(img), &dec2, &mut words, &mut bytes, &mut out);
             }),
         ),
         (

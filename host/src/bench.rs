@@ -37,6 +37,10 @@ pub struct BenchArgs {
     /// Write the figures as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// A parameter, `section.field=value` (as `snowline run --set`), e.g.
+    /// `detect.decimate=2`.
+    #[arg(long = "set")]
+    pub set: Vec<String>,
 }
 
 const STAGES: [&str; 5] = ["preprocess", "motion", "detect", "track", "frame"];
@@ -127,6 +131,13 @@ pub fn main(args: BenchArgs) -> CliResult {
     };
     let mut p = crate::state::boxed(snowline_core::Sd::new);
     p.set("median", "t", args.t as f64)?;
+    for kv in &args.set {
+        let bad = || CliError(format!("--set {kv}: expected section.field=value"));
+        let (key, v) = kv.split_once('=').ok_or_else(bad)?;
+        let (section, field) = key.split_once('.').ok_or_else(bad)?;
+        let v: f64 = v.trim().parse().map_err(|_| bad())?;
+        p.set(section.trim(), field.trim(), v)?;
+    }
     for (px, w, h) in &bg {
         p.learn_background(&Frame::gray(px, *w, *h))?;
     }
