@@ -283,7 +283,10 @@ impl Frame {
     /// and a_i = `along[i]`, in gray levels.
     fn response(&self, data: &[u8], w: usize, h: usize, t0: f32, dt: f32, along: &[f32]) -> f32 {
         if self.inside {
-            return self.response_fixed(data, w, t0, dt, along);
+            // `None` only if a fixed-point tap left the data, which `inside` rules out
+            if let Some(r) = self.response_fixed(data, w, t0, dt, along) {
+                return r;
+            }
         }
         let mut acc = 0.0;
         for (i, &a) in along.iter().enumerate() {
@@ -303,7 +306,14 @@ impl Frame {
 
     /// [`Frame::response`] when every tap is inside: fixed-point coordinates stepped
     /// along each of the 2·N_ACROSS rails, integer bilinear interpolation.
-    fn response_fixed(&self, data: &[u8], w: usize, t0: f32, dt: f32, along: &[f32]) -> f32 {
+    fn response_fixed(
+        &self,
+        data: &[u8],
+        w: usize,
+        t0: f32,
+        dt: f32,
+        along: &[f32],
+    ) -> Option<f32> {
         let sx = to_fixed(dt * self.dx);
         let sy = to_fixed(dt * self.dy);
         let bx = self.x1 + t0 * self.dx;
@@ -316,7 +326,7 @@ impl Frame {
                 let mut y = to_fixed(by + sign * oy);
                 let mut acc = 0.0f32;
                 for &a in along {
-                    acc += a * bilinear_fixed(data, w, x, y) as f32;
+                    acc += a * bilinear_fixed(data, w, x, y)? as f32;
                     x += sx;
                     y += sy;
                 }
@@ -324,7 +334,7 @@ impl Frame {
             }
             total += hj * rail;
         }
-        total * (1.0 / (ONE * ONE))
+        Some(total * (1.0 / (ONE * ONE)))
     }
 }
 
@@ -343,20 +353,23 @@ fn to_fixed(v: f32) -> i32 {
 }
 
 /// Bilinear sample at fixed-point (x, y) (`FB` fractional bits, both ≥ 0 with x + 1, y + 1
-/// inside), times 2^(2·FB). A pixel outside the data reads 0 (never a panic).
+/// inside, and `w` < 2^15 as [`Frame::new`] checks), times 2^(2·FB). `None` when the 2x2
+/// neighbourhood leaves the data (never a panic; the caller then uses the clamped path).
 #[inline]
-fn bilinear_fixed(data: &[u8], w: usize, x: i32, y: i32) -> i32 {
-    let (xi, yi) = ((x >> FB) as usize, (y >> FB) as usize);
+fn bilinear_fixed(data: &[u8], w: usize, x: i32, y: i32) -> Option<i32> {
+    let (xi, yi) = ((x >> FB) as u32, (y >> FB) as u32);
     let fx = x & ((1 << FB) - 1);
     let fy = y & ((1 << FB) - 1);
-    // wrapping: a coordinate outside the frame must read 0, never overflow
-    let i = yi.wrapping_mul(w).wrapping_add(xi);
-    let j = i.wrapping_add(w);
-    let px = |k: usize| data.get(k).map_or(0, |&v| v as i32);
-    let (a, b, c, d) = (px(i), px(i.wrapping_add(1)), px(j), px(j.wrapping_add(1)));
+    // u32 index arithmetic widened to usize: the 2x2 window i..i + w + 2 cannot wrap, so
+    // one bounds check covers all four pixels (the window's length is then known)
+    let w = w as u32 as usize;
+    let i = yi.wrapping_mul(w as u32).wrapping_add(xi) as usize;
+    let win = data.get(i..i + w + 2)?;
+    let px = |k: usize| win.get(k).map_or(0, |&v| v as i32);
+    let (a, b, c, d) = (px(0), px(1), px(w), px(w + 1));
     let top = (a << FB) + (b - a) * fx;
     let bot = (c << FB) + (d - c) * fx;
-    (top << FB) + (bot - top) * fy
+    Some((top << FB) + (bot - top) * fy)
 }
 
 /// Σ_j h_j: the across profile's response to a unit step.

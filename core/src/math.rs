@@ -89,7 +89,17 @@ pub fn abs(x: f32) -> f32 {
 /// Euclidean remainder: the r in [0, m) with x = q·m + r (for m > 0, finite x).
 #[inline]
 pub fn rem_euclid(x: f32, m: f32) -> f32 {
-    let r = libm::fmodf(x, m);
+    // Fast paths with fmodf's exact result: x in (−m, m) is its own fmodf remainder, and
+    // for x in [m, 2m) it is x − m, computed exactly (Sterbenz). Bit-identical, no call.
+    let r = if m > 0.0 && x > -m && x < m + m {
+        if x >= m {
+            x - m
+        } else {
+            x
+        }
+    } else {
+        libm::fmodf(x, m)
+    };
     if r < 0.0 {
         // r + m can round up to exactly m for tiny negative r.
         let s = r + m;
@@ -148,6 +158,51 @@ mod tests {
             let f = fast_exp(x);
             assert!(abs(f - e) <= 4e-3 * e, "x={x} exp={e} fast={f}");
             x += 0.01;
+        }
+    }
+
+    #[test]
+    fn rem_euclid_fast_paths_equal_fmodf_bit_for_bit() {
+        let slow = |x: f32, m: f32| {
+            let r = libm::fmodf(x, m);
+            if r < 0.0 {
+                let s = r + m;
+                if s >= m {
+                    0.0
+                } else {
+                    s
+                }
+            } else {
+                r
+            }
+        };
+        let tau = core::f32::consts::TAU;
+        let mut k = 0x1234_5678u32;
+        for i in 0..200_000 {
+            k ^= k << 13;
+            k ^= k >> 17;
+            k ^= k << 5;
+            let u = (k >> 8) as f32 / 16_777_216.0;
+            let x = match i % 4 {
+                0 => (u - 0.5) * 6.0 * tau,
+                1 => tau * (1.0 - u * 1e-6),
+                2 => -u * 1e-6,
+                _ => f32::from_bits(k),
+            };
+            for m in [tau, 3.0, 1e-3] {
+                let (a, b) = (rem_euclid(x, m), slow(x, m));
+                assert!(
+                    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                    "{x} {m}"
+                );
+            }
+        }
+        for x in [-tau, tau, 2.0 * tau, -0.0, 0.0, f32::INFINITY, f32::NAN] {
+            let (a, b) = (rem_euclid(x, tau), slow(x, tau));
+            assert!(
+                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                "{x}"
+            );
         }
     }
 

@@ -526,8 +526,8 @@ impl Tracker {
 fn may_be_similar(a: &Line, b: &Line) -> bool {
     let (ax, ay) = (a.x2 - a.x1, a.y2 - a.y1);
     let (bx, by) = (b.x2 - b.x1, b.y2 - b.y1);
-    let la = math::hypot(ax, ay);
-    let lb = math::hypot(bx, by);
+    let la = norm(ax, ay);
+    let lb = norm(bx, by);
     // orientations more than 45° apart (with slack): cos Δθ < cos 45°
     let dot = ax * bx + ay * by;
     if dot < 0.70 * la * lb {
@@ -537,6 +537,18 @@ fn may_be_similar(a: &Line, b: &Line) -> bool {
     let dy = 0.5 * (a.y1 + a.y2 - b.y1 - b.y2);
     let reach = 0.5 * (la + lb) * 1.01 + 1e-3;
     dx * dx + dy * dy <= reach * reach
+}
+
+/// |(x, y)|: the square root of the sum of squares (within an ulp of `hypot`, far inside
+/// the pre-test's 1% slack, and cheaper), `hypot` where the squares overflow.
+#[inline]
+fn norm(x: f32, y: f32) -> f32 {
+    let s = x * x + y * y;
+    if s.is_finite() {
+        math::sqrt(s)
+    } else {
+        math::hypot(x, y)
+    }
 }
 
 /// S(a, b) if it can be finite, else ∞ (skips the exact measure for hopeless pairs).
@@ -898,9 +910,10 @@ mod tests {
     use super::*;
     use crate::flow::NoMotion;
 
-    /// An analytic world of straight edges: G = c·cos Δθ·exp(−d²/2) for a line whose
-    /// centre lies within an edge's extent at distance d from it; the modified strength is
-    /// 1 where G ≥ c/2 and 0 elsewhere. No pixels: these tests are about the pool.
+    /// An analytic world of straight edges: G = c·cos Δθ·exp(−d²/2)·(fraction of the
+    /// line beside the edge) for a line whose centre lies within an edge's extent at
+    /// distance d from it; the modified strength is 1 where G ≥ c/2 and 0 elsewhere. No
+    /// pixels: these tests are about the pool.
     struct World {
         edges: heapless::Vec<(Line, f32), 48>,
     }
@@ -935,12 +948,16 @@ mod tests {
                     let d = -(x - ex) * s + (y - ey) * co;
                     d2 += d * d;
                 }
-                // a line longer than the edge sees no edge beyond it
+                // the part of the line beside the edge sees it, the rest sees nothing (as
+                // the Gabor's envelope does: a line longer than the edge or slid along it
+                // past its end scores less)
                 let half = 0.5 * l.length();
-                let cover = if half > p.half_len {
-                    p.half_len / half
+                let lo = (along - half).max(-p.half_len);
+                let hi = (along + half).min(p.half_len);
+                let cover = if half > 0.0 && hi > lo {
+                    (hi - lo) / (2.0 * half)
                 } else {
-                    1.0
+                    0.0
                 };
                 let g = c * cover * math::cos(th - p.theta) * math::exp(-0.25 * d2);
                 if g > best.0 {
