@@ -1104,7 +1104,7 @@ fn errors_by_kind(r: &SweepResult) -> String {
          into fragments where the truth has one piece, or two tracks on one edge); a \
          *taken* miss lies within τ of a system line matched to another truth line (one \
          line over two truth pieces, or the two edges of a thin bar); *misplaced* is \
-         within 3τ; the rest is spurious (FP) or absent (FN). Percent of truth lines.\n\n\
+         within 3τ and 10° of orientation; the rest is spurious (FP) or absent (FN). Percent of truth lines.\n\n\
          | kind | detector | tracker |\n|---|---|---|\n",
     );
     type Get = fn(&eval::ErrorKinds) -> u64;
