@@ -390,24 +390,32 @@ fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u3
                 } else {
                     None
                 };
-                match (up, dn) {
-                    (Some(u), Some(v)) => {
-                        for ((a, &p), &q) in acc.iter_mut().zip(u).zip(v) {
-                            *a += kd * (f(p) + f(q));
-                        }
-                    }
-                    (Some(u), None) | (None, Some(u)) => {
-                        for (a, &p) in acc.iter_mut().zip(u) {
-                            *a += kd * f(p);
-                        }
-                    }
-                    (None, None) => {}
-                }
+                tap1(acc, kd, up, dn);
             }
             for (o, &v) in out.iter_mut().zip(acc.iter()) {
                 *o = (v * scale).to_bits();
             }
         }
+    }
+}
+
+/// One tap of a symmetric pass: `acc[i] += kd·(up[i] + dn[i])`, or `kd·up[i]` /
+/// `kd·dn[i]` when the other row lies outside the frame (the border's renormalisation
+/// accounts for the missing weight).
+#[inline(always)]
+fn tap1(acc: &mut [f32], kd: f32, up: Option<&[u32]>, dn: Option<&[u32]>) {
+    match (up, dn) {
+        (Some(u), Some(v)) => {
+            for ((a, &p), &q) in acc.iter_mut().zip(u).zip(v) {
+                *a += kd * (f(p) + f(q));
+            }
+        }
+        (Some(u), None) | (None, Some(u)) => {
+            for (a, &p) in acc.iter_mut().zip(u) {
+                *a += kd * f(p);
+            }
+        }
+        (None, None) => {}
     }
 }
 
@@ -1097,19 +1105,7 @@ fn smooth_half(
             for (d, &kd) in k.iter().enumerate().take(r + 1).skip(d0) {
                 let up = (y >= d && y - d < h).then(|| win(tmp, (y - d) * w2 + x0, m));
                 let dn = (y + d < h).then(|| win(tmp, (y + d) * w2 + x0, m));
-                match (up, dn) {
-                    (Some(u), Some(v)) => {
-                        for ((a, &p), &q) in acc.iter_mut().zip(u).zip(v) {
-                            *a += kd * (f(p) + f(q));
-                        }
-                    }
-                    (Some(u), None) | (None, Some(u)) => {
-                        for (a, &p) in acc.iter_mut().zip(u) {
-                            *a += kd * f(p);
-                        }
-                    }
-                    (None, None) => {}
-                }
+                tap1(acc, kd, up, dn);
             }
             for (o, &v) in out.iter_mut().zip(acc.iter()) {
                 *o = (v * scale).to_bits();
