@@ -239,20 +239,6 @@ fn kernel(sigma: f32) -> ([f32; R_MAX + 1], usize) {
     (k, r)
 }
 
-/// Sum of the taps that land inside [0, n) for position i.
-fn inside_weight(k: &[f32; R_MAX + 1], r: usize, i: usize, n: usize) -> f32 {
-    let mut s = k[0];
-    for d in 1..=r {
-        if i >= d {
-            s += k[d];
-        }
-        if i + d < n {
-            s += k[d];
-        }
-    }
-    s
-}
-
 /// Chunk of a row processed with its accumulator on the stack (vectorisable loops).
 const CH: usize = 64;
 
@@ -277,7 +263,7 @@ fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u3
     // 1 / (weight inside) for the first r columns (the last r mirror them)
     let mut colscale = [1.0f32; R_MAX];
     for (x, c) in colscale.iter_mut().enumerate().take(r.min(w)) {
-        *c = 1.0 / inside_weight(&k, r, x, w);
+        *c = 1.0 / weight_inside(&k, r, x, w);
     }
     let mut acc = [0.0f32; CH];
     for (src, dst) in img.chunks_exact(w).zip(a.chunks_exact_mut(w)) {
@@ -343,7 +329,7 @@ fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u3
         if let Some(slot) = ring.get_mut((y % slots) * w..(y % slots) * w + w) {
             slot.copy_from_slice(row);
         }
-        let scale = 1.0 / inside_weight(&k, r, y, h);
+        let scale = 1.0 / weight_inside(&k, r, y, h);
         let ring: &[u32] = ring;
         // ring offset of original row y − d, for d = 0..=r
         let mut up_at = [usize::MAX; R_MAX + 1];

@@ -165,6 +165,30 @@ fn fnv(h: u64, bytes: &[u8]) -> u64 {
         .fold(h, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
 }
 
+/// The two worst-case frames: uniform noise (xorshift, fixed seed) and an 8 px
+/// checkerboard of 0 and 255.
+fn worst_case_frames() -> (Vec<u8>, Vec<u8>) {
+    let mut s = 77u64;
+    let noise = (0..PIX)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 24) as u8
+        })
+        .collect();
+    let checker = (0..PIX)
+        .map(|i| {
+            if ((i % W) / 8 + (i / W) / 8) % 2 == 0 {
+                255
+            } else {
+                0
+            }
+        })
+        .collect();
+    (noise, checker)
+}
+
 /// Digests of the Canny output (default and absolute thresholds, σ 3 and 2) and of the
 /// detections for each frame, plus uniform noise and an 8 px checkerboard.
 fn print_digests(
@@ -174,24 +198,7 @@ fn print_digests(
     bytes: &mut [u8],
     out: &mut Detections,
 ) {
-    let mut s = 77u64;
-    let noise: Vec<u8> = (0..PIX)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 24) as u8
-        })
-        .collect();
-    let checker: Vec<u8> = (0..PIX)
-        .map(|i| {
-            if ((i % W) / 8 + (i / W) / 8) % 2 == 0 {
-                255
-            } else {
-                0
-            }
-        })
-        .collect();
+    let (noise, checker) = worst_case_frames();
     let mut all: Vec<&Vec<u8>> = frames.to_vec();
     all.push(&noise);
     all.push(&checker);
@@ -347,24 +354,7 @@ fn main() {
     let (dec1, dec2) = (grid(1), grid(2));
     let probe = snowline_core::geometry::Line::new(60.0, 70.0, 280.0, 105.0);
     // worst cases (tests/tests/detector.rs checks their counters)
-    let mut s = 77u64;
-    let noise: Vec<u8> = (0..PIX)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 24) as u8
-        })
-        .collect();
-    let checker: Vec<u8> = (0..PIX)
-        .map(|i| {
-            if ((i % W) / 8 + (i / W) / 8) % 2 == 0 {
-                255
-            } else {
-                0
-            }
-        })
-        .collect();
+    let (noise, checker) = worst_case_frames();
     for (name, f) in [("uniform noise", &noise), ("8 px checkerboard", &checker)] {
         let c = detect::detect(
             ImageView::new(f, W, H).unwrap(),

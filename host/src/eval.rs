@@ -622,29 +622,32 @@ impl ErrorKinds {
                     (any.min(d), par)
                 })
         };
-        let mut k = ErrorKinds::default();
+        // [within τ, misplaced, neither] for the unmatched lines of `lines`
         let near = NEAR_FACTOR * tau;
-        for (i, s) in system.iter().enumerate() {
-            if pairs.iter().any(|p| p.0 == i) {
-                continue;
+        let classes = |lines: &[Line], others: &[Line], matched: &dyn Fn(usize) -> bool| {
+            let mut c = [0u64; 3];
+            for (_, l) in lines.iter().enumerate().filter(|(i, _)| !matched(*i)) {
+                let (any, par) = nearest(l, others);
+                c[if any <= tau {
+                    0
+                } else if par <= near {
+                    1
+                } else {
+                    2
+                }] += 1;
             }
-            match nearest(s, truth) {
-                (d, _) if d <= tau => k.fp_duplicate += 1,
-                (_, d) if d <= near => k.fp_misplaced += 1,
-                _ => k.fp_spurious += 1,
-            }
+            c
+        };
+        let fp = classes(system, truth, &|i| pairs.iter().any(|p| p.0 == i));
+        let fn_ = classes(truth, system, &|j| pairs.iter().any(|p| p.1 == j));
+        ErrorKinds {
+            fp_duplicate: fp[0],
+            fp_misplaced: fp[1],
+            fp_spurious: fp[2],
+            fn_taken: fn_[0],
+            fn_misplaced: fn_[1],
+            fn_absent: fn_[2],
         }
-        for (j, t) in truth.iter().enumerate() {
-            if pairs.iter().any(|p| p.1 == j) {
-                continue;
-            }
-            match nearest(t, system) {
-                (d, _) if d <= tau => k.fn_taken += 1,
-                (_, d) if d <= near => k.fn_misplaced += 1,
-                _ => k.fn_absent += 1,
-            }
-        }
-        k
     }
 
     fn add(&mut self, o: &ErrorKinds) {

@@ -37,17 +37,15 @@ fn twenty_thousand_frames_keep_memory_flat_and_every_output_valid() {
             "window {} never had an empty frame",
             w.index
         );
-    }
-    // the pool filled and emptied again in every window (the lattice episode fills the
-    // pool sized for 64x48 by `soak_params`, the empty episode empties it)
-    assert_eq!(r.floors.pool_size, 10);
-    for w in &r.windows {
+        // the lattice episode fills the pool sized for 64x48 by `soak_params`
         assert!(
             w.pool_full_frames > 0,
             "window {}: the pool never filled",
             w.index
         );
     }
+    // ... and the empty episode empties it again, in every window
+    assert_eq!(r.floors.pool_size, 10);
     assert!(
         r.fill_empty_cycles >= r.windows.len() as u64,
         "{} full→empty cycles in {} windows",
