@@ -18,7 +18,8 @@
 //! 3. **Segments.** For each peak, walk the band of pixels whose (θ, ρ) vote fell in the
 //!    peak's bin, in order along the line (one column or row at a time, so each pixel is
 //!    visited once). Members closer than `fill_gap` along the line join one run; runs at
-//!    least `min_length` long become segments: the total-least-squares line through their
+//!    least `min_length` long (`border_length` when an end lies within [`BORDER_REACH`]
+//!    of the frame's border) become segments: the total-least-squares line through their
 //!    pixels, between the projections of the first and last pixel (sub-pixel, where
 //!    MATLAB's `houghlines` returns the two end pixels). A kept segment's pixels are
 //!    marked used, so a later peak of the same edge cannot extract it again. At most
@@ -51,6 +52,10 @@ use crate::canny::{self, EDGE};
 use crate::geometry::Line;
 use crate::math;
 
+/// Distance (px) from the frame border within which a segment's end counts as reaching
+/// it, for [`HoughParams::border_length`]: two σ of the default Canny smoothing, about
+/// where the renormalised border smoothing stops placing edges.
+pub const BORDER_REACH: f32 = 6.0;
 /// Capacity of the peak candidate list.
 pub const C_MAX: usize = 256;
 /// Largest `max_peaks`.
@@ -85,6 +90,10 @@ pub struct HoughParams {
     pub fill_gap: f32,
     /// Shortest segment kept (px).
     pub min_length: f32,
+    /// Shortest segment kept when one of its ends reaches the frame border (within
+    /// [`BORDER_REACH`] px): the frame cuts such an edge, so its visible length is not
+    /// evidence against it. At most `min_length` has an effect.
+    pub border_length: f32,
     /// Largest distance (px) of a segment's endpoints from another's line for a merge.
     pub merge_distance: f32,
     /// Largest angle (degrees, unsigned) between merged segments.
@@ -106,6 +115,7 @@ impl HoughParams {
         suppress_rho: 1,
         fill_gap: 15.0,
         min_length: 20.0,
+        border_length: 10.0,
         merge_distance: 2.0,
         merge_angle: 5.0,
         min_fill: 0.7,
@@ -674,6 +684,15 @@ impl Band<'_> {
         }
     }
 
+    /// Whether an end of `l` lies within [`BORDER_REACH`] of the frame's border.
+    fn reaches_border(&self, l: &Line) -> bool {
+        let (w, h) = (self.w as f32 - 1.0, self.h as f32 - 1.0);
+        let near = |x: f32, y: f32| {
+            x <= BORDER_REACH || y <= BORDER_REACH || x >= w - BORDER_REACH || y >= h - BORDER_REACH
+        };
+        near(l.x1, l.y1) || near(l.x2, l.y2)
+    }
+
     #[inline(never)]
     fn close(
         &self,
@@ -684,7 +703,11 @@ impl Band<'_> {
         c: &mut HoughCounters,
     ) {
         let Some(l) = run.fit() else { return };
-        if l.length().is_nan() || l.length() < p.min_length {
+        let len = l.length();
+        if len.is_nan() || len < p.min_length.min(p.border_length) {
+            return;
+        }
+        if len < p.min_length && !self.reaches_border(&l) {
             return;
         }
         // a run bridged mostly across gaps is a chain of blobs, not an edge
@@ -905,6 +928,43 @@ mod tests {
         assert!(horiz(&s_small) > 90.0, "{s_small:?}");
         let (s_big, _) = detect_lines(&mk(20), &p);
         assert!(horiz(&s_big) < 60.0, "{s_big:?}");
+    }
+
+    #[test]
+    fn a_short_piece_is_kept_only_where_it_reaches_the_frame_border() {
+        // one step edge (bright below y = 45) cut by a 24 px interruption: a 15 px piece
+        // from `x0`, then the long piece from x0 + 39 to x0 + 105 (its votes make the peak)
+        let mk = |x0: usize| {
+            let mut img = [30u8; W * H];
+            for y in 45..H {
+                for x in (x0..x0 + 15).chain(x0 + 39..(x0 + 105).min(W)) {
+                    img[y * W + x] = 90;
+                }
+            }
+            img
+        };
+        let short = |segs: &Segments, x0: f32| {
+            segs.iter()
+                .filter(|l| math::abs(l.y2 - l.y1) < 2.0 && math::abs(l.y1 - 44.5) < 2.0)
+                .filter(|l| l.length() < 20.0 && math::abs(l.x1.min(l.x2) - x0) < 4.0)
+                .count()
+        };
+        let (at_border, _) = detect_lines(&mk(0), &HoughParams::DEFAULT);
+        assert_eq!(short(&at_border, 0.0), 1, "{at_border:?}");
+        // the same edge with the floor at min_length: the piece goes
+        let p = HoughParams {
+            border_length: 20.0,
+            ..HoughParams::DEFAULT
+        };
+        let (floor, _) = detect_lines(&mk(0), &p);
+        assert_eq!(short(&floor, 0.0), 0, "{floor:?}");
+        // the same piece away from the border is refused at the defaults
+        let (inner, _) = detect_lines(&mk(12), &HoughParams::DEFAULT);
+        assert_eq!(short(&inner, 12.0), 0, "{inner:?}");
+        // and the long piece is there in all three
+        for segs in [&at_border, &floor, &inner] {
+            assert!(segs.iter().any(|l| l.length() > 55.0), "{segs:?}");
+        }
     }
 
     #[test]
