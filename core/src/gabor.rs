@@ -409,6 +409,195 @@ pub fn strength_coarse(img: ImageView<'_, u8>, line: &Line, params: &GaborParams
     filter_strength(img, line, params, &ALONG_COARSE, ALONG_COARSE_SUM)
 }
 
+/// The coarse strength of [`strength_coarse`] with its taps slid along the segment onto
+/// whole pixel columns (rows for a segment steeper than 45°), so that each tap is a
+/// linear interpolation between two pixels of one column instead of a bilinear sample
+/// of four: half the pixel reads and a quarter of the interpolation work.
+///
+/// Station i of the 8 sits where the segment crosses the column nearest to its
+/// point p1 + tᵢ(p2 − p1) (moved along the segment by at most 0.5/cos θ ≤ 0.71 px); the
+/// tap at normal distance v from it is the point of that column at normal distance v
+/// (vertical offset v / n_y). Sliding a tap along the segment does not change its
+/// distance from the segment's line, so on a straight edge each tap sees the same
+/// intensity as [`strength_coarse`]'s (an ideal step still gives G ≈ c, tested to the
+/// same 6%); the interpolation is 1-D across the column instead of bilinear, so on
+/// texture the two differ by interpolation noise. The envelope weights, the across
+/// profile and the normalisation are [`strength_coarse`]'s. A segment whose taps are
+/// not all inside the frame (or is degenerate) gets [`strength_coarse`] itself. The
+/// trackers' likelihood (eq. 3.6) uses it ([`crate::tracks::GaborScorer`]).
+pub fn strength_coarse_axis(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) -> f32 {
+    let r = AxisFrame::new(line, params, img.width(), img.height()).and_then(|f| {
+        let dt = 1.0 / N_ALONG_COARSE as f32;
+        f.response(img.data(), 0.5 * dt, dt, &ALONG_COARSE)
+    });
+    match r {
+        Some(acc) => finite_or_zero(acc / (ALONG_COARSE_SUM * ACROSS_Q_SUM * 255.0)),
+        None => strength_coarse(img, line, params),
+    }
+}
+
+/// The full filter's strength G ([`strength`]: 16 stations) sampled on whole pixel
+/// columns (rows) as [`strength_coarse_axis`] does; [`strength`] itself when a tap is
+/// outside the frame. The trackers' reported strength uses it.
+pub fn strength_axis(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) -> f32 {
+    let r = AxisFrame::new(line, params, img.width(), img.height()).and_then(|f| {
+        let dt = 1.0 / N_ALONG as f32;
+        f.response(img.data(), 0.5 * dt, dt, &ALONG)
+    });
+    match r {
+        Some(acc) => finite_or_zero(acc / (ALONG_SUM * ACROSS_Q_SUM * 255.0)),
+        None => strength(img, line, params),
+    }
+}
+
+/// The modified Gabor strength of [`modified_strength_given`] with every small filter
+/// sampled on whole pixel columns (rows) as [`strength_coarse_axis`] does, given
+/// `big` = [`strength_axis`]`(img, line, params)`; [`modified_strength_given`] itself
+/// when a tap is outside the frame. The trackers' survival test uses it.
+pub fn modified_strength_axis_given(
+    img: ImageView<'_, u8>,
+    line: &Line,
+    params: &GaborParams,
+    big: f32,
+) -> f32 {
+    if big.is_nan() || big < params.min_strength || big <= 0.0 {
+        return 0.0;
+    }
+    let Some(f) = AxisFrame::new(line, params, img.width(), img.height()) else {
+        return modified_strength_given(img, line, params, big);
+    };
+    let k = params.k.clamp(1, K_MAX);
+    let small_norm: f32 = ALONG_SMALL.iter().sum::<f32>() * ACROSS_Q_SUM * 255.0;
+    let dt = 1.0 / (k * M_PER_FILTER) as f32;
+    let mut g = [0.0f32; K_MAX];
+    for (i, gi) in g.iter_mut().take(k).enumerate() {
+        let t0 = ((i * M_PER_FILTER) as f32 + 0.5) * dt;
+        let Some(acc) = f.response(img.data(), t0, dt, &ALONG_SMALL) else {
+            return modified_strength_given(img, line, params, big);
+        };
+        *gi = acc / small_norm / big;
+    }
+    finite_or_zero(percentile(
+        g.get_mut(..k).unwrap_or(&mut []),
+        params.percentile,
+    ))
+}
+
+#[inline]
+fn finite_or_zero(g: f32) -> f32 {
+    if g.is_finite() {
+        g
+    } else {
+        0.0
+    }
+}
+
+/// A segment's geometry for the column (row) sampled filters. "Major" is the
+/// coordinate the stations are rounded in (x unless the segment is steep), "minor" the
+/// one interpolated; a normal distance v is a minor offset of v·`per_v`.
+struct AxisFrame {
+    /// p1's major and minor coordinates and the segment's extents in them.
+    a1: f32,
+    b1: f32,
+    da: f32,
+    db: f32,
+    /// d(minor)/d(major) in fixed point (|slope| ≤ 1).
+    slope: i32,
+    /// Pixel index of (major, minor) = major·ms + minor·ns.
+    ms: usize,
+    ns: usize,
+    /// Minor offsets of the across taps j·s (fixed point, signed).
+    off: [i32; N_ACROSS],
+}
+
+/// The across profile h_j in 1/4096 ([`ACROSS`] rounded): with a tap difference below
+/// 2^18 (255 gray levels at 2^FB) the profile's sum stays below 2^30, exact in i32.
+const ACROSS_Q: [i32; N_ACROSS] = [1640, 1458, 554];
+/// Σ ACROSS_Q / 4096: the quantised profile's response to a unit step.
+const ACROSS_Q_SUM: f32 = (1640 + 1458 + 554) as f32 / 4096.0;
+
+impl AxisFrame {
+    /// `None` for a degenerate segment or one with a tap's pixel pair outside the frame.
+    fn new(line: &Line, p: &GaborParams, w: usize, h: usize) -> Option<Self> {
+        if !line.is_finite() || w < 2 || h < 2 || w >= 1 << 15 || h >= 1 << 15 {
+            return None;
+        }
+        let (dx, dy) = (line.x2 - line.x1, line.y2 - line.y1);
+        let len = math::sqrt(dx * dx + dy * dy);
+        if !(len > 1e-3 && len.is_finite()) {
+            return None;
+        }
+        let s = math::clamp(p.width_per_length * len, p.min_step, p.max_step);
+        let steep = math::abs(dy) > math::abs(dx);
+        let (a1, b1, da, db, na, nb) = if steep {
+            (line.y1, line.x1, dy, dx, h, w)
+        } else {
+            (line.x1, line.y1, dx, dy, w, h)
+        };
+        let per_v = if steep { -len / dy } else { len / dx };
+        let slope = db / da;
+        // stations sit within 0.5 of the segment in major, so within 0.5·|slope| of it
+        // in minor; the taps reach N_ACROSS·s·|per_v| further (1/64 px slack for the
+        // fixed-point walk's rounding, ≤ 16 steps of ½/1024 px and the slope's)
+        let ext = N_ACROSS as f32 * s * math::abs(per_v) + 0.5 * math::abs(slope) + 1.0 / 32.0;
+        let (amin, amax) = (a1.min(a1 + da), a1.max(a1 + da));
+        let (bmin, bmax) = (b1.min(b1 + db) - ext, b1.max(b1 + db) + ext);
+        if !(amin >= 0.0 && amax <= (na - 1) as f32 && bmin >= 0.0 && bmax < (nb - 1) as f32) {
+            return None;
+        }
+        let mut off = [0i32; N_ACROSS];
+        for (j, o) in off.iter_mut().enumerate() {
+            *o = to_fixed((j + 1) as f32 * s * per_v);
+        }
+        let (ms, ns) = if steep { (w, 1) } else { (1, w) };
+        Some(Self {
+            a1,
+            b1,
+            da,
+            db,
+            slope: to_fixed(slope),
+            ms,
+            ns,
+            off,
+        })
+    }
+
+    /// Σ_i a_i Σ_j h_j (I(+) − I(−)) over the stations at t0 + i·dt of the segment, in
+    /// gray levels, with h_j = [`ACROSS_Q`] / 4096; `None` if a tap's pixel pair is not in
+    /// `data`. The stations are walked in fixed point: station i's exact point (a, b) is
+    /// moved along the segment to the nearest whole major coordinate.
+    fn response(&self, data: &[u8], t0: f32, dt: f32, along: &[f32]) -> Option<f32> {
+        let (ms, ns) = (self.ms, self.ns);
+        // a tap at fixed-point minor coordinate b on major index `col`, times 2^FB
+        let tap = |col: usize, b: i32| -> Option<i32> {
+            let bi = (b >> FB) as u32 as usize;
+            let fr = b & ((1 << FB) - 1);
+            let i = bi.wrapping_mul(ns).wrapping_add(col);
+            let p0 = *data.get(i)? as i32;
+            let p1 = *data.get(i.wrapping_add(ns))? as i32;
+            Some((p0 << FB) + (p1 - p0) * fr)
+        };
+        let a0 = to_fixed(self.a1 + t0 * self.da);
+        let b0 = to_fixed(self.b1 + t0 * self.db);
+        let (sa, sb) = (to_fixed(dt * self.da), to_fixed(dt * self.db));
+        let mut acc = 0.0f32;
+        for (i, &w) in along.iter().enumerate() {
+            let k = i as i32;
+            let a = a0 + k * sa;
+            let col = (a + (1 << (FB - 1))) >> FB;
+            // minor coordinate where the segment's line meets major = col
+            let b = b0 + k * sb + ((((col << FB) - a) * self.slope) >> FB);
+            let col = (col as u32 as usize).wrapping_mul(ms);
+            let mut prof = 0i32;
+            for (&o, &hq) in self.off.iter().zip(ACROSS_Q.iter()) {
+                prof += hq * (tap(col, b + o)? - tap(col, b - o)?);
+            }
+            acc += w * prof as f32;
+        }
+        Some(acc * (1.0 / (ONE * 4096.0)))
+    }
+}
+
 fn filter_strength(
     img: ImageView<'_, u8>,
     line: &Line,
@@ -578,7 +767,11 @@ mod tests {
             let m = (j + 1) as f32;
             let want = math::exp(-m * m / 4.5) * math::sin(core::f32::consts::TAU * m / 12.0);
             assert!(math::abs(hj - want) < 1e-6);
+            assert!(math::abs(ACROSS_Q[j] as f32 / 4096.0 - hj) <= 0.5 / 4096.0);
         }
+        assert_eq!(ACROSS_Q_SUM, ACROSS_Q.iter().sum::<i32>() as f32 / 4096.0);
+        // the largest profile sum of tap differences fits an i32
+        assert!(ACROSS_Q.iter().sum::<i32>() as i64 * (255 << FB) < i32::MAX as i64);
     }
 
     /// The full filter, and the trackers' coarse one.
@@ -614,6 +807,188 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn axis_filter_gives_the_contrast_of_an_ideal_step_and_follows_the_coarse_filter() {
+        let p = GaborParams::DEFAULT;
+        let mut worst = 0.0f32;
+        for &len in &[12.0f32, 30.0, 60.0, 120.0, 200.0] {
+            for deg in (0..360).step_by(13) {
+                for &off in &[0.0f32, 0.25, 0.5, 0.8] {
+                    let th = (deg as f32).to_radians();
+                    let l = seg(110.0 + off, 110.0 + 0.37 * off, th, len);
+                    for &(base, c) in &[(10.0f32, 25.0f32), (128.0, 51.0)] {
+                        let img = step_image(&l, base, c);
+                        let v = ImageView::new(&img, W, H).unwrap();
+                        assert!(AxisFrame::new(&l, &p, W, H).is_some(), "in-frame path");
+                        let g = strength_coarse_axis(v, &l, &p);
+                        let want = c / 255.0;
+                        assert!(
+                            math::abs(g - want) <= 0.06 * want,
+                            "len {len} deg {deg} off {off}: G {g} want {want}"
+                        );
+                        let gr = strength_coarse_axis(v, &l.reversed(), &p);
+                        assert!(math::abs(gr + g) < 2e-4, "{gr} vs {g}");
+                        let coarse = strength_coarse(v, &l, &p);
+                        assert!(math::abs(g - coarse) <= 0.03 * want, "{g} vs {coarse}");
+                        worst = worst.max(math::abs(g - coarse) / want);
+                    }
+                }
+            }
+        }
+        assert!(worst > 0.0, "the two filters are different samplings");
+    }
+
+    #[test]
+    fn axis_filter_moves_smoothly_with_a_line_crossing_a_step() {
+        // G as the line slides across an edge by 1/20 px steps: no jumps (a nearest-pixel
+        // sampling would jump by a large fraction of c at half-pixel crossings)
+        let p = GaborParams::DEFAULT;
+        let mut res = [(0f32, 0f32, 0f32); 7];
+        for (n, &deg) in [0.0f32, 7.0, 30.0, 45.0, 63.0, 90.0, 151.0]
+            .iter()
+            .enumerate()
+        {
+            let th = deg.to_radians();
+            let edge = seg(110.0, 110.0, th, 80.0);
+            let img = step_image(&edge, 20.0, 40.0);
+            let v = ImageView::new(&img, W, H).unwrap();
+            let (s, c) = math::sin_cos(th);
+            let mut prev = None;
+            let mut mx = [0f32; 2];
+            for k in -40..=40 {
+                let d = k as f32 * 0.05;
+                let l = seg(110.0 - d * s, 110.0 + d * c, th, 80.0);
+                let g = strength_coarse_axis(v, &l, &p);
+                let gb = strength_coarse(v, &l, &p);
+                if let Some((q, qb)) = prev {
+                    let (ja, jb): (f32, f32) = (g - q, gb - qb);
+                    mx[0] = mx[0].max(ja.abs());
+                    mx[1] = mx[1].max(jb.abs());
+                }
+                prev = Some((g, gb));
+            }
+            res[n] = (deg, mx[0] / (40.0 / 255.0), mx[1] / (40.0 / 255.0));
+        }
+        // the bilinear coarse filter's largest change per 1/20 px is 1.1–1.9% of c (the
+        // edge's own slope); the column sampling adds at most ≈ 1.4% at some angles, where
+        // a nearest-pixel sampling would jump by tens of percent
+        for &(deg, axis, bilinear) in &res {
+            assert!(
+                axis < 0.045 && axis < bilinear + 0.02,
+                "{deg}°: {axis} vs {bilinear}"
+            );
+        }
+    }
+
+    #[test]
+    fn axis_filter_matches_a_naive_evaluation_on_a_random_image() {
+        // naive: taps placed by the formulas in floating point, linear interpolation
+        // between the two pixels of the column (row) in f64
+        let p = GaborParams::DEFAULT;
+        let mut rng = 987u32;
+        let mut px = [0u8; W * H];
+        for v in px.iter_mut() {
+            rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
+            *v = (rng >> 24) as u8;
+        }
+        let img = ImageView::new(&px, W, H).unwrap();
+        let at = |x: usize, y: usize| px[y * W + x] as f64;
+        let mut checked = 0;
+        for t in 0..90 {
+            let l = seg(
+                60.0 + (t * 37 % 100) as f32 + 0.13 * t as f32,
+                60.0 + (t * 53 % 100) as f32 + 0.29 * t as f32,
+                0.17 * t as f32,
+                10.0 + (t * 7 % 80) as f32,
+            );
+            if AxisFrame::new(&l, &p, W, H).is_none() {
+                continue;
+            }
+            // a station within rounding of a half-integer major coordinate may pick the
+            // other column in the fixed-point walk (white noise: a different pixel)
+            let (a1, da) = if libm::fabsf(l.y2 - l.y1) > libm::fabsf(l.x2 - l.x1) {
+                (l.y1 as f64, (l.y2 - l.y1) as f64)
+            } else {
+                (l.x1 as f64, (l.x2 - l.x1) as f64)
+            };
+            if (0..N_ALONG_COARSE).any(|i| {
+                let am = a1 + (i as f64 + 0.5) / N_ALONG_COARSE as f64 * da;
+                libm::fabs(am - libm::floor(am) - 0.5) < 0.02
+            }) {
+                continue;
+            }
+            checked += 1;
+            let (dx, dy) = ((l.x2 - l.x1) as f64, (l.y2 - l.y1) as f64);
+            let len = libm::sqrt(dx * dx + dy * dy);
+            let step = math::clamp(p.width_per_length * len as f32, p.min_step, p.max_step) as f64;
+            let steep = dy.abs() > dx.abs();
+            let (mut acc, mut norm) = (0.0f64, 0.0f64);
+            for (i, &a) in ALONG_COARSE.iter().enumerate() {
+                let tt = (i as f64 + 0.5) / N_ALONG_COARSE as f64;
+                for (j, &hq) in ACROSS_Q.iter().enumerate() {
+                    let hj = hq as f64 / 4096.0;
+                    let v = (j + 1) as f64 * step;
+                    let mut pair = [0.0f64; 2];
+                    for (k, sign) in [1.0f64, -1.0].into_iter().enumerate() {
+                        pair[k] = if steep {
+                            let row = libm::floor(l.y1 as f64 + tt * dy + 0.5);
+                            let x =
+                                l.x1 as f64 + (row - l.y1 as f64) * dx / dy - sign * v * len / dy;
+                            let xi = libm::floor(x);
+                            let f = x - xi;
+                            let (xi, yi) = (xi as usize, row as usize);
+                            at(xi, yi) + f * (at(xi + 1, yi) - at(xi, yi))
+                        } else {
+                            let col = libm::floor(l.x1 as f64 + tt * dx + 0.5);
+                            let y =
+                                l.y1 as f64 + (col - l.x1 as f64) * dy / dx + sign * v * len / dx;
+                            let yi = libm::floor(y);
+                            let f = y - yi;
+                            let (xi, yi) = (col as usize, yi as usize);
+                            at(xi, yi) + f * (at(xi, yi + 1) - at(xi, yi))
+                        };
+                    }
+                    acc += a as f64 * hj * (pair[0] - pair[1]);
+                    norm += a as f64 * hj;
+                }
+            }
+            let want = (acc / norm / 255.0) as f32;
+            let g = strength_coarse_axis(img, &l, &p);
+            // 1/1024 px fixed point on white noise: well under 1e-3 of G
+            assert!(math::abs(g - want) < 1e-3, "{t}: {g} vs {want}");
+        }
+        assert!(checked >= 50, "{checked}");
+    }
+
+    #[test]
+    fn axis_filter_falls_back_to_the_coarse_filter_at_the_border() {
+        let p = GaborParams::DEFAULT;
+        let (w, h) = (64usize, 48usize);
+        let px: [u8; 64 * 48] = core::array::from_fn(|i| (i * 37 % 251) as u8);
+        let img = ImageView::new(&px, w, h).unwrap();
+        let mut inside = 0;
+        for k in 0..3000 {
+            let th = k as f32 * 0.0137;
+            let (cx, cy) = ((k * 7 % 80) as f32 - 8.0, (k * 11 % 60) as f32 - 6.0);
+            let l = seg(cx, cy, th, 10.0 + (k % 31) as f32);
+            let g = strength_coarse_axis(img, &l, &p);
+            assert!(g.is_finite());
+            match AxisFrame::new(&l, &p, w, h) {
+                Some(_) => inside += 1,
+                None => assert_eq!(g.to_bits(), strength_coarse(img, &l, &p).to_bits()),
+            }
+        }
+        assert!(inside > 100 && inside < 2900, "{inside}");
+        assert_eq!(
+            strength_coarse_axis(img, &Line::new(3.0, 3.0, 3.0, 3.0), &p),
+            0.0
+        );
+        assert_eq!(
+            strength_coarse_axis(img, &Line::new(f32::NAN, 3.0, 3.0, 3.0), &p),
+            0.0
+        );
     }
 
     #[test]

@@ -28,13 +28,14 @@
 //!
 //! Randomness comes from the filter's own `rand_xoshiro` stream ([`Rng`]), seeded once at
 //! birth (the pool derives the seed from the configuration seed and the tracker id), so
-//! one filter's results never depend on what other filters do. Gaussian draws use
-//! Box–Muller ([`normal_pair`]) through [`crate::math`] (libm), bit-identical on every
-//! target. A ziggurat generator (≈ 4x cheaper per draw) was measured and not adopted;
-//! `docs/tracking.md` "Speed" says why and where its tested code is kept.
+//! one filter's results never depend on what other filters do. Gaussian draws use the
+//! ziggurat ([`normal`], ≈ 4x cheaper than the Box–Muller [`normal_pair`] it replaced,
+//! which remains its bounded fallback), through [`crate::math`] (libm): bit-identical
+//! on every target. The eq. 3.7 ratio is applied as a linear factor (one `exp`, no `ln`,
+//! [`log_prior_over_proposal`] is its log form).
 //!
 //! **Cost per frame** for N particles: N scoring calls (dominant), at most N `sin_cos`,
-//! 2N Box–Muller pairs, 2N `exp` and N `ln` (weights and the eq. 3.7 ratio), and under a non-translation motion N
+//! 4N ziggurat draws, at most 2N `exp` (weights and the eq. 3.7 ratio), and under a non-translation motion N
 //! `sin_cos` + `atan2` + `hypot`; resampling is O(N²) comparisons in the worst case
 //! (N = 30: under 900). No allocation, no recursion, never panics; every output is
 //! finite whatever the scoring function returns (NaN and infinities score as −1).
@@ -97,6 +98,244 @@ pub fn normal_pair(rng: &mut Rng) -> (f32, f32) {
     let r = math::sqrt(-2.0 * math::ln(uniform_open0(rng)));
     let (s, c) = math::sin_cos(TAU * uniform(rng));
     (r * c, r * s)
+}
+
+/// Ziggurat layers (Marsaglia & Tsang 2000): 128 strips of equal area
+/// v = 9.91256303526217e-3 under f(x) = exp(−x²/2). `ZIG_X[0]` = v / f(r) is the base
+/// strip's width, `ZIG_X[1]` = r = 3.442619855899 where the tail starts,
+/// `ZIG_X[i + 1]` = f⁻¹(f(`ZIG_X[i]`) + v / `ZIG_X[i]`), `ZIG_X[128]` = 0 (rounded to f32;
+/// the tests rebuild them from the recurrence in f64).
+const ZIG_X: [f32; 129] = [
+    3.7130861, 3.4426198, 3.223085, 3.0832288, 2.9786963, 2.894344, 2.8231254, 2.7611694,
+    2.7061136, 2.6564064, 2.6109722, 2.5690336, 2.5300097, 2.4934545, 2.4590182, 2.4264207,
+    2.3954344, 2.3658714, 2.3375752, 2.3104136, 2.284274, 2.2590597, 2.2346864, 2.2110815,
+    2.1881804, 2.1659267, 2.1442702, 2.1231656, 2.1025732, 2.0824564, 2.0627823, 2.0435216,
+    2.024647, 2.0061338, 1.9879596, 1.9701033, 1.9525458, 1.9352692, 1.9182574, 1.9014946,
+    1.8849671, 1.8686612, 1.8525645, 1.8366655, 1.820953, 1.8054168, 1.7900469, 1.7748344,
+    1.7597703, 1.7448461, 1.7300541, 1.7153867, 1.7008367, 1.6863968, 1.6720607, 1.6578219,
+    1.6436741, 1.6296115, 1.6156281, 1.6017184, 1.5878769, 1.5740982, 1.5603772, 1.5467088,
+    1.5330878, 1.5195096, 1.505969, 1.4924614, 1.478982, 1.465526, 1.4520886, 1.4386653, 1.4252512,
+    1.4118418, 1.3984319, 1.385017, 1.3715922, 1.3581525, 1.3446927, 1.331208, 1.3176928,
+    1.3041419, 1.2905496, 1.2769103, 1.2632179, 1.2494665, 1.2356495, 1.2217603, 1.2077918,
+    1.1937367, 1.1795874, 1.1653357, 1.1509728, 1.1364899, 1.121877, 1.1071236, 1.0922189,
+    1.0771506, 1.061906, 1.0464709, 1.0308303, 1.0149674, 0.99886423, 0.9825008, 0.96585506,
+    0.9489026, 0.9316162, 0.9139652, 0.8959153, 0.87742746, 0.85845685, 0.83895224, 0.8188539,
+    0.79809207, 0.77658397, 0.7542307, 0.7309119, 0.7064796, 0.6807479, 0.6534786, 0.6243586,
+    0.5929629, 0.55869216, 0.52065605, 0.47743782, 0.42654797, 0.36287144, 0.27232087, 0.0,
+];
+
+/// f(`ZIG_X[i]`) = exp(−`ZIG_X[i]`²/2) (`ZIG_F[128]` = f(0) = 1).
+const ZIG_F: [f32; 129] = [
+    0.0010143525,
+    0.0026696292,
+    0.005548995,
+    0.008624485,
+    0.011839478,
+    0.015167298,
+    0.018592102,
+    0.022103304,
+    0.025693292,
+    0.029356318,
+    0.033087887,
+    0.03688439,
+    0.040742867,
+    0.044660863,
+    0.048636295,
+    0.0526674,
+    0.056752663,
+    0.06089077,
+    0.06508058,
+    0.06932112,
+    0.073611505,
+    0.077950984,
+    0.0823389,
+    0.08677467,
+    0.0912578,
+    0.095787846,
+    0.10036444,
+    0.104987256,
+    0.10965602,
+    0.11437051,
+    0.119130544,
+    0.12393598,
+    0.12878671,
+    0.13368265,
+    0.13862377,
+    0.14361008,
+    0.14864157,
+    0.15371831,
+    0.15884037,
+    0.16400786,
+    0.1692209,
+    0.17447963,
+    0.17978427,
+    0.18513499,
+    0.19053204,
+    0.19597565,
+    0.20146611,
+    0.20700371,
+    0.21258877,
+    0.21822165,
+    0.2239027,
+    0.22963232,
+    0.23541094,
+    0.241239,
+    0.24711695,
+    0.2530453,
+    0.25902456,
+    0.2650553,
+    0.27113807,
+    0.2772735,
+    0.2834622,
+    0.28970486,
+    0.29600215,
+    0.30235484,
+    0.30876362,
+    0.3152294,
+    0.3217529,
+    0.3283351,
+    0.33497685,
+    0.34167916,
+    0.34844297,
+    0.35526937,
+    0.3621595,
+    0.36911446,
+    0.37613547,
+    0.3832238,
+    0.3903808,
+    0.39760786,
+    0.40490642,
+    0.41227803,
+    0.41972435,
+    0.427247,
+    0.43484783,
+    0.44252872,
+    0.45029163,
+    0.4581387,
+    0.46607214,
+    0.4740943,
+    0.48220766,
+    0.49041483,
+    0.49871865,
+    0.50712204,
+    0.5156282,
+    0.52424055,
+    0.5329627,
+    0.54179835,
+    0.5507518,
+    0.5598274,
+    0.56903,
+    0.5783647,
+    0.58783704,
+    0.5974532,
+    0.6072195,
+    0.6171434,
+    0.6272325,
+    0.63749546,
+    0.6479418,
+    0.658582,
+    0.6694277,
+    0.68049186,
+    0.69178915,
+    0.7033361,
+    0.7151515,
+    0.7272569,
+    0.73967725,
+    0.7524416,
+    0.7655842,
+    0.7791461,
+    0.793177,
+    0.8077383,
+    0.8229072,
+    0.8387836,
+    0.8555006,
+    0.87324303,
+    0.89228165,
+    0.9130436,
+    0.9362827,
+    0.9635997,
+    1.0,
+];
+
+/// Ziggurat attempts before falling back to a Box–Muller draw (reached with probability
+/// below 1e-30 per draw; it only bounds the work).
+const ZIG_TRIES: u32 = 16;
+
+/// One standard normal draw: the ziggurat method (Marsaglia & Tsang 2000, with the
+/// layer, sign and abscissa taken from disjoint bits of one 32-bit word, so they are
+/// independent — Doornik 2005). 98.8% of draws cost one `next_u32`, one table read, one
+/// multiply and one comparison; the rest take the wedge test (one `exp`) or the tail
+/// (Marsaglia's exact tail method, two `ln`). Exact N(0, 1) up to f32 rounding and
+/// the 24-bit abscissa (tested: moments, a Kolmogorov–Smirnov and a χ² statistic against
+/// the exact CDF). Always finite: |z| < 8.3.
+#[inline]
+pub fn normal(rng: &mut Rng) -> f32 {
+    let u = rng.next_u32();
+    if let (Some(&xi), Some(&xn)) = (
+        ZIG_X.get((u & 127) as usize),
+        ZIG_X.get((u & 127) as usize + 1),
+    ) {
+        let x = (u >> 8) as f32 * xi * (1.0 / 16_777_216.0);
+        if x < xn {
+            return if u & 128 != 0 { -x } else { x };
+        }
+    }
+    normal_slow(rng, u)
+}
+
+/// [`normal`] after its first word `u` missed the rectangles: the wedge or tail test of
+/// `u`, then new attempts (the full algorithm) until one is accepted.
+#[inline(never)]
+fn normal_slow(rng: &mut Rng, first: u32) -> f32 {
+    let mut u = first;
+    for _ in 0..ZIG_TRIES {
+        let layer = (u & 127) as usize;
+        let neg = u & 128 != 0;
+        // 24-bit abscissa in [0, 1), exact in f32
+        let j = (u >> 8) as f32;
+        let (Some(&xi), Some(&xn)) = (ZIG_X.get(layer), ZIG_X.get(layer + 1)) else {
+            break;
+        };
+        let x = j * xi * (1.0 / 16_777_216.0);
+        let z = if x < xn {
+            // inside the layer's rectangle under the curve
+            x
+        } else if layer == 0 {
+            // the tail beyond r: x = r + e₁/r with e₁, e₂ exponential, kept if 2e₂ > (e₁/r)²
+            match normal_tail(rng) {
+                Some(t) => t,
+                None => break,
+            }
+        } else {
+            // the wedge between the rectangle and the curve
+            let (Some(&fi), Some(&fnext)) = (ZIG_F.get(layer), ZIG_F.get(layer + 1)) else {
+                break;
+            };
+            if fi + uniform(rng) * (fnext - fi) < math::exp(-0.5 * x * x) {
+                x
+            } else {
+                u = rng.next_u32();
+                continue;
+            }
+        };
+        return if neg { -z } else { z };
+    }
+    normal_pair(rng).0
+}
+
+/// A draw from the standard normal tail beyond r = `ZIG_X[1]` (Marsaglia 1964); `None`
+/// after `ZIG_TRIES` rejections (probability below 1e-17).
+#[inline(never)]
+fn normal_tail(rng: &mut Rng) -> Option<f32> {
+    let r = ZIG_X[1];
+    for _ in 0..ZIG_TRIES {
+        let e1 = -math::ln(uniform_open0(rng)) / r;
+        let e2 = -math::ln(uniform_open0(rng));
+        if e2 + e2 > e1 * e1 {
+            return Some(r + e1);
+        }
+    }
+    None
 }
 
 /// log(eᵃ + eᵇ) without overflow; −∞ inputs are fine.
@@ -206,6 +445,28 @@ fn log_ratio(
     }
 }
 
+/// The eq. 3.7 ratio p(x|parent) / (α·qe(x|det) + (1−α)·p(x|parent)) as a factor:
+/// 1 / (α·exp(ln qe − ln p) + 1 − α), in (0, 1/(1 − α)], one `exp` and no `ln` (the
+/// exponent is capped at 80, so the factor stays above 1e-35 and a weight never
+/// underflows on it alone). 1 when the log-densities are not finite. The same value as
+/// exp([`log_prior_over_proposal`]) up to rounding (tested).
+#[inline]
+fn prior_over_proposal(
+    x: &Particle,
+    parent: &Particle,
+    det: &Particle,
+    walk: &Gauss,
+    around_det: &Gauss,
+    alpha: f32,
+) -> f32 {
+    let d = around_det.log_density(x, det) - walk.log_density(x, parent);
+    if d.is_nan() {
+        return 1.0;
+    }
+    let e = math::exp(if d < 80.0 { d } else { 80.0 });
+    1.0 / (alpha * e + (1.0 - alpha))
+}
+
 /// Settings of one filter's frame (the pool fills them from [`crate::tracks::TrackParams`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FilterConfig {
@@ -253,8 +514,10 @@ pub struct Estimate {
 /// Draws a particle around `mu` with spreads `s`; θ wrapped, l clamped.
 #[inline]
 fn sample_around(mu: &Particle, s: &Spread, cfg: &FilterConfig, rng: &mut Rng) -> Particle {
-    let (z1, z2) = normal_pair(rng);
-    let (z3, z4) = normal_pair(rng);
+    let z1 = normal(rng);
+    let z2 = normal(rng);
+    let z3 = normal(rng);
+    let z4 = normal(rng);
     Particle {
         cx: mu.cx + s.pos * z1,
         cy: mu.cy + s.pos * z2,
@@ -416,7 +679,6 @@ impl Filter {
             Some(_) => math::clamp(cfg.alpha, 0.0, 1.0),
             None => 0.0,
         };
-        let mix = (math::ln(alpha), math::ln(1.0 - alpha));
         let walk = Gauss::new(&cfg.walk);
         let around = Gauss::new(&cfg.detection);
         let sig = floor_sigma(cfg.sigma_obs);
@@ -436,28 +698,31 @@ impl Filter {
         };
         let mut prop = [Particle::default(); N_MAX];
         let mut sincos = [(0f32, 1f32); N_MAX];
+        // log-likelihoods, and the eq. 3.7 ratios as linear factors (1 without a detection)
         let mut logw = [f32::NEG_INFINITY; N_MAX];
+        let mut ratio = [1f32; N_MAX];
         let rng = &mut self.rng;
-        for (((parent, x), sc), lw) in self
+        for ((((parent, x), sc), lw), rt) in self
             .particles
             .iter()
             .zip(prop.iter_mut())
             .zip(sincos.iter_mut())
             .zip(logw.iter_mut())
+            .zip(ratio.iter_mut())
             .take(n_old)
         {
             // 2. propose from the mixture of eq. 3.5
-            let (sample, ratio) = match det {
+            let sample = match det {
                 Some(d) if alpha > 0.0 => {
                     let s = if uniform(rng) < alpha {
                         sample_around(d, &cfg.detection, cfg, rng)
                     } else {
                         sample_around(parent, &cfg.walk, cfg, rng)
                     };
-                    let r = log_ratio(&s, parent, d, &walk, &around, mix);
-                    (s, r)
+                    *rt = prior_over_proposal(&s, parent, d, &walk, &around, alpha);
+                    s
                 }
-                _ => (sample_around(parent, &cfg.walk, cfg, rng), 0.0),
+                _ => sample_around(parent, &cfg.walk, cfg, rng),
             };
             *x = sample;
             // 3. weight: eq. 3.6 likelihood times the eq. 3.7 ratio
@@ -477,7 +742,7 @@ impl Filter {
                 }
                 _ => 0.0,
             };
-            *lw = ratio - miss * miss * inv2obs - len_term;
+            *lw = -miss * miss * inv2obs - len_term;
         }
 
         // normalise by the largest log-weight
@@ -488,9 +753,9 @@ impl Filter {
             .fold(f32::NEG_INFINITY, |m, &v| if v > m { v } else { m });
         let mut sum = 0.0f32;
         if max.is_finite() {
-            for (wi, &lw) in w.iter_mut().zip(logw.iter()).take(n_old) {
+            for ((wi, &lw), &r) in w.iter_mut().zip(logw.iter()).zip(ratio.iter()).take(n_old) {
                 *wi = if lw.is_finite() {
-                    math::exp(lw - max)
+                    math::exp(lw - max) * r
                 } else {
                     0.0
                 };
@@ -714,6 +979,121 @@ mod tests {
     }
 
     #[test]
+    fn ziggurat_tables_follow_their_recurrence() {
+        let (r, v) = (3.442619855899f64, 9.91256303526217e-3f64);
+        let f = |x: f64| libm::exp(-0.5 * x * x);
+        let mut x = [0f64; 129];
+        x[0] = v / f(r);
+        x[1] = r;
+        for i in 1..127 {
+            x[i + 1] = libm::sqrt(-2.0 * libm::log(f(x[i]) + v / x[i]));
+        }
+        // the top strip closes at x = 0 (the recurrence lands within 1e-10 of f = 1)
+        assert!(libm::fabs(f(x[127]) + v / x[127] - 1.0) < 1e-9);
+        for i in 0..129 {
+            assert!(
+                libm::fabs(ZIG_X[i] as f64 - x[i]) <= 1e-7 * x[i].max(1.0),
+                "X[{i}]"
+            );
+            assert!(libm::fabs(ZIG_F[i] as f64 - f(x[i])) <= 1e-7, "F[{i}]");
+        }
+        // every strip (rectangle of width X[i] between heights F[i] and F[i+1]) has area v
+        for i in 1..128 {
+            let area = ZIG_X[i] as f64 * (ZIG_F[i + 1] - ZIG_F[i]) as f64;
+            assert!(libm::fabs(area / v - 1.0) < 1e-4, "strip {i}: {area}");
+        }
+    }
+
+    /// Φ, the standard normal CDF, in f64.
+    fn phi(x: f64) -> f64 {
+        0.5 * (1.0 + libm::erf(x / core::f64::consts::SQRT_2))
+    }
+
+    #[test]
+    fn ziggurat_draws_are_standard_normal_by_moments_ks_and_chi_square() {
+        const K: usize = 1_000_000;
+        // fine grid for the Kolmogorov–Smirnov statistic (sup over the grid's edges, a
+        // lower bound of the exact D that is tight at this spacing)
+        const G: usize = 4000;
+        const LO: f64 = -8.0;
+        const STEP: f64 = 16.0 / G as f64;
+        let mut grid = [0u32; G + 2];
+        let mut m = [0f64; 5];
+        let mut tail = 0u32;
+        let mut rng = stream(21, 3);
+        for _ in 0..K {
+            let z = normal(&mut rng);
+            assert!(z.is_finite() && libm::fabsf(z) < 8.3, "{z}");
+            let zf = z as f64;
+            let mut p = 1.0;
+            for mk in m.iter_mut() {
+                *mk += p;
+                p *= zf;
+            }
+            if libm::fabsf(z) > ZIG_X[1] {
+                tail += 1;
+            }
+            let b = libm::floor((zf - LO) / STEP);
+            let b = if b < 0.0 {
+                0
+            } else {
+                (b as usize + 1).min(G + 1)
+            };
+            grid[b] += 1;
+        }
+        let n = K as f64;
+        let mean = m[1] / n;
+        let var = m[2] / n - mean * mean;
+        let skew = m[3] / n;
+        let kurt = m[4] / n;
+        // standard errors at n = 1e6: 0.001, 0.0014, 0.0024, 0.0049 (excess kurtosis)
+        assert!(libm::fabs(mean) < 0.005, "mean {mean}");
+        assert!(libm::fabs(var - 1.0) < 0.007, "variance {var}");
+        assert!(libm::fabs(skew) < 0.012, "skewness {skew}");
+        assert!(libm::fabs(kurt - 3.0) < 0.025, "kurtosis {kurt}");
+        // the tail beyond r on both sides: expected 2·(1 − Φ(r))·n ≈ 576 (sd ≈ 24)
+        let pt = 2.0 * (1.0 - phi(ZIG_X[1] as f64));
+        let sd = libm::sqrt(n * pt * (1.0 - pt));
+        assert!(
+            libm::fabs(tail as f64 - n * pt) < 5.0 * sd,
+            "tail {tail} vs {}",
+            n * pt
+        );
+        // Kolmogorov–Smirnov: D < 1.63/√n is the 1% critical value
+        let (mut cum, mut d) = (0u64, 0f64);
+        for (b, &c) in grid.iter().enumerate().take(G + 1) {
+            cum += c as u64;
+            let edge = LO + b as f64 * STEP;
+            d = d.max(libm::fabs(cum as f64 / n - phi(edge)));
+        }
+        assert!(d < 1.63 / libm::sqrt(n), "KS D = {d}");
+        // χ² over 100 bins of width 0.08 on [−4, 4] and the two tails (101 degrees of
+        // freedom; 0.1% critical value 149.4)
+        let mut chi2 = 0.0;
+        let per = 20; // grid cells per χ² bin: 20 · 0.004 = 0.08
+        let first = (((-4.0 - LO) / STEP) as usize) + 1; // grid index of the bin at −4
+        let mut below = 0u64;
+        for &c in grid.iter().take(first) {
+            below += c as u64;
+        }
+        let mut cells = [(0u64, 0f64); 102];
+        cells[0] = (below, phi(-4.0));
+        for (k, cell) in cells.iter_mut().enumerate().skip(1).take(100) {
+            let start = first + (k - 1) * per;
+            let obs: u64 = grid[start..start + per].iter().map(|&c| c as u64).sum();
+            let a = -4.0 + (k - 1) as f64 * 0.08;
+            *cell = (obs, phi(a + 0.08) - phi(a));
+        }
+        let above: u64 = grid[first + 100 * per..].iter().map(|&c| c as u64).sum();
+        cells[101] = (above, 1.0 - phi(4.0));
+        for &(obs, p) in cells.iter() {
+            let e = n * p;
+            chi2 += (obs as f64 - e) * (obs as f64 - e) / e;
+        }
+        assert!(chi2 < 149.4, "χ² = {chi2}");
+    }
+
+    #[test]
     fn streams_differ_by_id_and_seed_and_repeat_exactly() {
         let mut s1 = stream(7, 1);
         let mut s2 = stream(7, 1);
@@ -745,6 +1125,50 @@ mod tests {
             let r = log_prior_over_proposal(&x, &parent, &parent, &walk, &walk, alpha);
             assert!(r.abs() < 1e-5, "alpha {alpha}: {r}");
         }
+    }
+
+    #[test]
+    fn linear_prior_proposal_factor_is_exp_of_the_log_ratio() {
+        let c = cfg();
+        let (walk, around) = (Gauss::new(&c.walk), Gauss::new(&c.detection));
+        let mut rng = stream(21, 0);
+        let parent = Particle {
+            cx: 40.0,
+            cy: 30.0,
+            theta: 6.25,
+            half_len: 25.0,
+        };
+        for k in 0..2000 {
+            let det = Particle {
+                cx: parent.cx + 3.0 * normal(&mut rng),
+                cy: parent.cy + 3.0 * normal(&mut rng),
+                theta: math::wrap_two_pi(parent.theta + 0.1 * normal(&mut rng)),
+                half_len: parent.half_len + 5.0 * normal(&mut rng),
+            };
+            let x = sample_around(
+                if k % 2 == 0 { &parent } else { &det },
+                &c.walk,
+                &c,
+                &mut rng,
+            );
+            let alpha = 0.05 + 0.9 * uniform(&mut rng);
+            let lin = prior_over_proposal(&x, &parent, &det, &walk, &around, alpha);
+            let log = log_prior_over_proposal(&x, &parent, &det, &walk, &around, alpha);
+            assert!(lin > 0.0 && lin <= 1.0 / (1.0 - alpha) * (1.0 + 1e-6));
+            assert!(
+                math::abs(lin - math::exp(log)) <= 1e-4 * math::exp(log) + 1e-30,
+                "{lin} vs exp({log})"
+            );
+        }
+        // far outliers: both densities underflow, the factor is 1 as the log form's 0
+        let far = Particle { cx: 1e30, ..parent };
+        assert_eq!(
+            prior_over_proposal(&far, &parent, &parent, &walk, &around, 0.3),
+            1.0
+        );
+        // on the detection, infinitely far from the parent: tiny but positive
+        let r = prior_over_proposal(&far, &parent, &far, &walk, &around, 0.3);
+        assert!(r > 0.0 && r < 1e-30, "{r}");
     }
 
     #[test]

@@ -62,9 +62,11 @@
 //! the plausible pairs) for matching, `M_MAX²/2` for merging, and per tracker
 //! `particles` coarse + 1 full Gabor strengths and one modified Gabor strength (reusing that full strength); everything else is
 //! O(particles); at most `D_MAX` newborns (one filter step each) per frame, whether or
-//! not the pool is full. The particles' likelihood uses the coarse Gabor filter
-//! ([`gabor::strength_coarse`], 48 pixel reads instead of 96); the mean's strength and
-//! modified strength the full one. With 32 trackers × 30 particles that is 960 coarse
+//! not the pool is full. The particles' likelihood uses the coarse Gabor filter sampled
+//! on pixel columns ([`gabor::strength_coarse_axis`]: 48 taps of 2 pixel reads instead
+//! of 96 taps of 4); the mean's strength and modified strength the full filter sampled
+//! the same way ([`gabor::strength_axis`], [`gabor::modified_strength_axis_given`]).
+//! With 32 trackers × 30 particles that is 960 coarse
 //! and 32 full Gabor evaluations and 32 modified Gabor evaluations, whatever the image
 //! contains. No allocation; the pool is `M_MAX`·540 + 4 bytes, `const fn new()`.
 
@@ -417,7 +419,7 @@ pub trait EdgeScorer {
     /// Modified Gabor strength of `line` (≈ 1 for a long uniform edge).
     fn support(&self, line: &Line) -> f32;
     /// The strength a particle's likelihood uses (eq. 3.6): by default [`strength`]
-    /// (`Self::strength`); [`GaborScorer`] uses the coarser [`gabor::strength_coarse`].
+    /// (`Self::strength`); [`GaborScorer`] uses the coarser [`gabor::strength_coarse_axis`].
     fn likelihood(&self, line: &Line) -> f32 {
         self.strength(line)
     }
@@ -443,16 +445,16 @@ impl EdgeScorer for GaborScorer<'_> {
         (self.img.width(), self.img.height())
     }
     fn strength(&self, line: &Line) -> f32 {
-        gabor::strength(self.img, line, &self.params)
+        gabor::strength_axis(self.img, line, &self.params)
     }
     fn support(&self, line: &Line) -> f32 {
-        gabor::modified_strength(self.img, line, &self.params)
+        self.support_given(line, self.strength(line))
     }
     fn likelihood(&self, line: &Line) -> f32 {
-        gabor::strength_coarse(self.img, line, &self.params)
+        gabor::strength_coarse_axis(self.img, line, &self.params)
     }
     fn support_given(&self, line: &Line, strength: f32) -> f32 {
-        gabor::modified_strength_given(self.img, line, &self.params, strength)
+        gabor::modified_strength_axis_given(self.img, line, &self.params, strength)
     }
 }
 
