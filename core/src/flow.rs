@@ -96,6 +96,7 @@
 
 mod lk;
 mod pyramid;
+mod select;
 mod solve;
 
 use crate::geometry::Affine;
@@ -107,6 +108,9 @@ pub use pyramid::LEVELS_MAX;
 
 /// Largest `despeckle` radius.
 pub const DESPECKLE_MAX: usize = 4;
+
+/// Default `fine_fraction` (see `docs/motion.md` §6 for how it was chosen).
+const FINE_FRACTION: f32 = 0.5;
 
 /// Motion-estimation configuration (section `flow`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -123,6 +127,9 @@ pub struct FlowParams {
     pub iterations: u8,
     /// Most solves on the finest level.
     pub final_iterations: u8,
+    /// Fraction of the full-resolution level's 32×8-pixel blocks solved when it is the
+    /// finest: those whose level-1 gradient energy is highest (1 = every pixel).
+    pub fine_fraction: f32,
     /// Gaussian smoothing σ in pixels (thesis Algorithm 1 step 1).
     pub sigma: f32,
     /// Radius r of the grayscale opening ((2r+1)² square) that removes bright specks —
@@ -163,6 +170,7 @@ impl FlowParams {
         finest_level: 0,
         iterations: 4,
         final_iterations: 1,
+        fine_fraction: FINE_FRACTION,
         sigma: 1.2,
         despeckle: 2,
         speck_level: 60,
@@ -183,6 +191,7 @@ impl FlowParams {
         finest_level: 0,
         iterations: 1,
         final_iterations: 1,
+        fine_fraction: 1.0,
         despeckle: 0,
         speck_level: 0,
         robust_scale: 0.0,
@@ -235,6 +244,13 @@ impl Tunable for FlowParams {
             1.0,
             20.0,
             true,
+        ),
+        field(
+            "fine_fraction",
+            "fraction of the full-resolution blocks solved, highest gradient first (1 = all)",
+            0.0,
+            1.0,
+            false,
         ),
         field(
             "sigma",
@@ -329,6 +345,7 @@ impl Tunable for FlowParams {
             "finest_level" => self.finest_level as f64,
             "iterations" => self.iterations as f64,
             "final_iterations" => self.final_iterations as f64,
+            "fine_fraction" => self.fine_fraction as f64,
             "sigma" => self.sigma as f64,
             "despeckle" => self.despeckle as f64,
             "speck_level" => self.speck_level as f64,
@@ -352,6 +369,7 @@ impl Tunable for FlowParams {
             "finest_level" => self.finest_level = value as u8,
             "iterations" => self.iterations = value as u8,
             "final_iterations" => self.final_iterations = value as u8,
+            "fine_fraction" => self.fine_fraction = value as f32,
             "sigma" => self.sigma = value as f32,
             "despeckle" => self.despeckle = value as u8,
             "speck_level" => self.speck_level = value as u8,
@@ -617,6 +635,7 @@ struct Config {
     finest: usize,
     iterations: usize,
     final_iterations: usize,
+    fine_fraction: f32,
     sigma: f32,
     despeckle: usize,
     speck_level: u8,
@@ -638,6 +657,7 @@ impl Config {
             finest: (p.finest_level as usize).min(levels - 1),
             iterations: (p.iterations as usize).clamp(1, 20),
             final_iterations: (p.final_iterations as usize).clamp(1, 20),
+            fine_fraction: math::clamp(p.fine_fraction, 0.0, 1.0),
             sigma: math::clamp(p.sigma, 0.5, 2.0),
             despeckle: (p.despeckle as usize).min(DESPECKLE_MAX),
             speck_level: p.speck_level,
@@ -891,6 +911,25 @@ fn finish(w_map: &Affine, width: usize, height: usize) -> Result<Affine, NoMotio
     w_map.inverse().ok_or(NoMotion::NonFinite)
 }
 
+/// The blocks level `k` solves (`select`), scored on level k + 1; `None`: all pixels.
+fn choose_blocks<'a>(
+    k: usize,
+    finest: usize,
+    levels: usize,
+    fraction: f32,
+    layout: &pyramid::Layout,
+    planes: &[u32],
+    region: &'a mut [u32],
+) -> Option<&'a [u32]> {
+    if finest > k || levels <= k + 1 || !ge(1.0, fraction) || fraction >= 1.0 {
+        return None;
+    }
+    let (w0, h0) = layout.dims[k];
+    let (lw1, lh1) = layout.dims[k + 1];
+    let l1 = planes.get(layout.offset[k + 1]..layout.offset[k + 1] + lw1 * lh1)?;
+    select::select(l1, lw1, lh1, w0, h0, fraction, region).map(|(m, _)| m)
+}
+
 fn estimate_with(
     prev: ImageView<'_, u8>,
     cur: ImageView<'_, u8>,
@@ -911,7 +950,8 @@ fn estimate_with(
     {
         return Err((NoMotion::BadInput, report));
     }
-    let (planes, ring) = words[..layout.total].split_at_mut(layout.ring);
+    let (planes, rest) = words[..layout.total].split_at_mut(layout.ring);
+    let (ring, sel_words) = rest.split_at_mut(layout.blocks - layout.ring);
     // 1. pyramid: level 0 (if solved) from the frames; level 1 from the despeckled frames
     //    when asked (and the byte scratch holds the rings), else from level 0
     let usable = |k: usize| layout.dims[k].0 >= MIN_SIDE && layout.dims[k].1 >= MIN_SIDE;
@@ -1002,6 +1042,13 @@ fn estimate_with(
             report.warm_started = true;
         }
     }
+    // the full-resolution solve's blocks, chosen on level 1 (despeckled when asked)
+    let (sel0, sel1) = sel_words.split_at_mut(select::words(w, h));
+    let fraction = cfg.fine_fraction;
+    let blocks = [
+        choose_blocks(0, finest, levels, fraction, &layout, planes, sel0),
+        choose_blocks(1, finest, levels, fraction, &layout, planes, sel1),
+    ];
     // 3. coarse to fine
     let mut robust = report.warm_started;
     let mut last = Step::Fail(NoMotion::Blank);
@@ -1024,7 +1071,21 @@ fn estimate_with(
             // the coarser level's error are not taken for outliers
             let anneal = [1.0 / 16.0, 1.0 / 4.0, 1.0][it.min(2)];
             let inv_c2 = if robust { cfg.inv_c2 * anneal } else { 0.0 };
-            let m = lk::pass(pl, lw, lh, warp, &fr, inv_c2, tainted, ring);
+            let m = match blocks.get(k).copied().flatten() {
+                Some(masks) => lk::pass_blocks(
+                    pl,
+                    lw,
+                    lh,
+                    warp,
+                    &fr,
+                    inv_c2,
+                    tainted,
+                    ring,
+                    masks,
+                    select::span(lw),
+                ),
+                _ => lk::pass(pl, lw, lh, warp, &fr, inv_c2, tainted, ring),
+            };
             let (n, rhs) = m.normal_equations();
             let rc = solve::rcond(&n);
             report.rcond = rc;
@@ -1515,6 +1576,73 @@ mod tests {
                 }
                 let bscale = rhs0.iter().map(|v| v.abs()).fold(1.0, f64::max);
                 assert!((rhs[i] as f64 - rhs0[i]).abs() < 1e-4 * bscale, "b[{i}]");
+            }
+        }
+    }
+
+    #[test]
+    fn block_pass_matches_naive_reference_on_the_selected_pixels() {
+        let truth = rotation_zoom(2.0, 0.02, 3.0, -2.0);
+        let (a, b) = pair(texture, &truth);
+        let layout = pyramid::Layout::new(W, H);
+        let (mut words, mut bytes) = scratch();
+        let (planes, ring) = words.split_at_mut(layout.ring);
+        pyramid::smooth_level0(
+            &a,
+            &b,
+            W,
+            H,
+            &pyramid::Kernel::gaussian(1.0),
+            Some(200),
+            &mut planes[..W * H],
+            ring,
+            &mut bytes,
+        );
+        let fr = lk::Frame::of(W, H);
+        let warp = truth.inverse().unwrap();
+        let span = select::span(W);
+        let (spans, bands) = select::grid(W, H);
+        // every block, none, and a scattered third of them (runs of one and two spans)
+        for pattern in [u64::MAX, 0, 0b1011_0010_0101] {
+            let mut masks = [0u32; 32];
+            for band in 0..bands {
+                let m = (pattern >> (band % 4)) & ((1u64 << spans) - 1);
+                masks[2 * band] = m as u32;
+                masks[2 * band + 1] = (m >> 32) as u32;
+            }
+            let masks = &masks[..2 * bands];
+            let keep = |x: usize, y: usize| {
+                let (bb, j) = ((y - 1) / lk::BLOCK_ROWS, x / span);
+                bb < bands && (masks[2 * bb + j / 32] >> (j % 32)) & 1 == 1
+            };
+            for (warp, inv_c2) in [(None, 0.0), (Some(&warp), 1.0 / 144.0)] {
+                let m = lk::pass_blocks(
+                    &planes[..W * H],
+                    W,
+                    H,
+                    warp,
+                    &fr,
+                    inv_c2,
+                    true,
+                    ring,
+                    masks,
+                    span,
+                );
+                let (n, rhs) = m.normal_equations();
+                let (n0, rhs0) =
+                    lk::naive_pass_where(&planes[..W * H], W, H, warp, &fr, inv_c2, keep);
+                let scale = n0[0][0].max(n0[1][1]).max(1.0);
+                for i in 0..6 {
+                    for j in 0..6 {
+                        let d = (n[i][j] as f64 - n0[i][j]).abs();
+                        assert!(d < 1e-4 * scale, "N[{i}][{j}] {} vs {}", n[i][j], n0[i][j]);
+                    }
+                    let bscale = rhs0.iter().map(|v| v.abs()).fold(1.0, f64::max);
+                    assert!((rhs[i] as f64 - rhs0[i]).abs() < 1e-4 * bscale, "b[{i}]");
+                }
+                if pattern == 0 {
+                    assert_eq!(m.weight, 0.0);
+                }
             }
         }
     }

@@ -98,10 +98,34 @@ pub fn fill_row(
     s: &mut [u32],
     d: &mut [u32],
 ) {
+    fill_range(plane, w, h, y, warp, 0, w, s, d);
+}
+
+/// [`fill_row`] for the columns `xa..xb` only (the rest of `s` and `d` is left alone).
+#[allow(clippy::too_many_arguments)]
+pub fn fill_range(
+    plane: &[u32],
+    w: usize,
+    h: usize,
+    y: usize,
+    warp: Option<&Affine>,
+    xa: usize,
+    xb: usize,
+    s: &mut [u32],
+    d: &mut [u32],
+) {
     let row = &plane[y * w..(y + 1) * w];
+    let xb = xb.min(w).min(s.len()).min(d.len());
+    if xa >= xb {
+        return;
+    }
     match warp {
         None => {
-            for ((sv, dv), &p) in s.iter_mut().zip(d.iter_mut()).zip(row) {
+            for ((sv, dv), &p) in s[xa..xb]
+                .iter_mut()
+                .zip(d[xa..xb].iter_mut())
+                .zip(&row[xa..xb])
+            {
                 let a = fix(p) * UNIT;
                 let b = fix(p >> 16) * UNIT;
                 let bad = p & (TAINT | TAINT << 16) != 0;
@@ -109,7 +133,7 @@ pub fn fill_row(
                 *dv = if bad { f32::NAN } else { a - b }.to_bits();
             }
         }
-        Some(m) => warp_row(plane, w, h, y, m, row, s, d),
+        Some(m) => warp_row(plane, w, h, y, m, row, xa, xb, s, d),
     }
 }
 
@@ -146,7 +170,7 @@ const WCHUNK: usize = 8;
 /// Lane offsets 0, 1, …, 7 as floats.
 const LANE_OFFSET: [f32; WCHUNK] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
 
-/// Resamples row `y` through `m`, eight pixels at a time. Along a row the source point
+/// Resamples columns `xa..xb` of row `y` through `m`, eight pixels at a time. Along a row the source point
 /// moves linearly; for rotations under 7° and scale changes under 12 % the integer
 /// parts ⌊sx⌋ − x and ⌊sy⌋ take at most two neighbouring values within eight pixels.
 /// Each step loads the 3×(8 + 2) words around the step's taps as plain slices and
@@ -161,14 +185,16 @@ fn warp_row(
     y: usize,
     m: &Affine,
     row: &[u32],
+    xa: usize,
+    xb: usize,
     s: &mut [u32],
     d: &mut [u32],
 ) {
     let yf = y as f32;
     let (bx, by) = (m.a12 * yf + m.tx, m.a22 * yf + m.ty);
     let src = |x: usize| (m.a11 * fidx(x) + bx, m.a21 * fidx(x) + by);
-    let n = w.min(row.len()).min(s.len()).min(d.len());
-    let mut x = 0;
+    let n = xb.min(w).min(row.len()).min(s.len()).min(d.len());
+    let mut x = xa;
     while x + WCHUNK <= n {
         // integer parts at both ends of the step (monotone in between)
         let (sx0, sy0) = src(x);
@@ -572,6 +598,114 @@ pub fn pass(
     m
 }
 
+/// Rows per block of [`pass_blocks`] (the interior rows 1 + 8b .. 9 + 8b form band b).
+pub const BLOCK_ROWS: usize = 16;
+
+/// Most runs of selected spans in one band (64 spans, every other one selected).
+const MAX_RUNS: usize = 32;
+
+/// [`pass`] over selected blocks only: band b (interior rows 1 + 8b .. 9 + 8b) covers
+/// the `span`-column spans j whose bit j is set in `masks[2b] | masks[2b + 1] << 32`.
+/// Per band, the rows above and below are resampled too (S is needed there for Gy), on
+/// the selected columns plus one on each side (for Gx): a band costs
+/// (8 + 2) / 8 of its pixels. The sums are those of [`pass`] over the selected
+/// pixels, in a different order.
+#[allow(clippy::too_many_arguments)]
+pub fn pass_blocks(
+    plane: &[u32],
+    w: usize,
+    h: usize,
+    warp: Option<&Affine>,
+    f: &Frame,
+    inv_c2: f32,
+    tainted: bool,
+    ring: &mut [u32],
+    masks: &[u32],
+    span: usize,
+) -> Moments {
+    let check = tainted || warp.is_some();
+    let mut m = Moments::default();
+    if w < 3 || h < 3 || span == 0 || ring.len() < 6 * w || plane.len() < w * h {
+        return m;
+    }
+    let ring = &mut ring[..6 * w];
+    for (b, pair) in masks.chunks_exact(2).enumerate() {
+        let mask = pair[0] as u64 | (pair[1] as u64) << 32;
+        let y0 = 1 + b * BLOCK_ROWS;
+        if y0 >= h - 1 {
+            break;
+        }
+        if mask == 0 {
+            continue;
+        }
+        let y1 = (y0 + BLOCK_ROWS).min(h - 1);
+        // runs of consecutive selected spans, as interior column ranges
+        let mut runs = [(0usize, 0usize); MAX_RUNS];
+        let mut nr = 0;
+        let mut j = 0;
+        while j < 64 && nr < MAX_RUNS {
+            if (mask >> j) & 1 == 0 {
+                j += 1;
+                continue;
+            }
+            let first = j;
+            while j < 64 && (mask >> j) & 1 == 1 {
+                j += 1;
+            }
+            let (xa, xb) = ((first * span).max(1), (j * span).min(w - 1));
+            if xa < xb {
+                runs[nr] = (xa, xb);
+                nr += 1;
+            }
+        }
+        let runs = &runs[..nr];
+        let fill = |ring: &mut [u32], y: usize| {
+            let k = y % 3;
+            let (s_rows, d_rows) = ring.split_at_mut(3 * w);
+            for &(xa, xb) in runs {
+                fill_range(
+                    plane,
+                    w,
+                    h,
+                    y,
+                    warp,
+                    xa - 1,
+                    xb + 1,
+                    &mut s_rows[k * w..(k + 1) * w],
+                    &mut d_rows[k * w..(k + 1) * w],
+                );
+            }
+        };
+        fill(ring, y0 - 1);
+        fill(ring, y0);
+        for y in y0..y1 {
+            fill(ring, y + 1);
+            let ys = (y as f32 - f.cy) / f.norm;
+            for &(xa, xb) in runs {
+                // columns xa − 1 ..= xb: the accumulation's interior is xa..xb
+                let row = |k: usize| &ring[(k % 3) * w + xa - 1..(k % 3) * w + xb + 1];
+                let d = &ring[(3 + y % 3) * w + xa - 1..(3 + y % 3) * w + xb + 1];
+                let fr = Frame {
+                    cx: f.cx - fidx(xa - 1),
+                    ..*f
+                };
+                accumulate_row(
+                    row(y - 1),
+                    row(y),
+                    row(y + 1),
+                    d,
+                    ys,
+                    &fr,
+                    inv_c2,
+                    check,
+                    &mut m,
+                );
+            }
+        }
+    }
+    m
+}
+
 /// Fills ring slot `y % 3` (S in the first three rows, D in the last three).
 fn fill_slot(ring: &mut [u32], w: usize, y: usize, plane: &[u32], h: usize, warp: Option<&Affine>) {
     let k = y % 3;
@@ -598,6 +732,20 @@ pub fn naive_pass(
     f: &Frame,
     inv_c2: f32,
 ) -> ([[f64; 6]; 6], [f64; 6]) {
+    naive_pass_where(plane, w, h, warp, f, inv_c2, |_, _| true)
+}
+
+/// [`naive_pass`] over the pixels (x, y) where `keep(x, y)`.
+#[cfg(test)]
+pub fn naive_pass_where(
+    plane: &[u32],
+    w: usize,
+    h: usize,
+    warp: Option<&Affine>,
+    f: &Frame,
+    inv_c2: f32,
+    keep: impl Fn(usize, usize) -> bool,
+) -> ([[f64; 6]; 6], [f64; 6]) {
     use crate::test_buf::TestBuf;
     let mut s = TestBuf::new(0f32, w * h);
     let mut d = TestBuf::new(0f32, w * h);
@@ -616,7 +764,7 @@ pub fn naive_pass(
             let gx = 0.25 * (s[y * w + x + 1] - s[y * w + x - 1]);
             let gy = 0.25 * (s[(y + 1) * w + x] - s[(y - 1) * w + x]);
             let gt = d[y * w + x];
-            if gx.is_nan() || gy.is_nan() || gt.is_nan() {
+            if gx.is_nan() || gy.is_nan() || gt.is_nan() || !keep(x, y) {
                 continue;
             }
             let wt = robust_weight(gt, inv_c2) as f64;

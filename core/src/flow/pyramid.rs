@@ -42,6 +42,8 @@ pub struct Layout {
     pub offset: [usize; LEVELS_MAX],
     /// Offset of the row buffers.
     pub ring: usize,
+    /// Offset of the finest level's block selection (`select`).
+    pub blocks: usize,
     /// Words in total.
     pub total: usize,
 }
@@ -62,11 +64,14 @@ impl Layout {
             lh = lh.div_ceil(2);
             k += 1;
         }
+        let blocks = off + RING_ROWS * w;
         Self {
             dims,
             offset,
             ring: off,
-            total: off + RING_ROWS * w,
+            blocks,
+            // level 0's blocks, then level 1's
+            total: blocks + super::select::words(w, h) + super::select::words(dims[1].0, dims[1].1),
         }
     }
 }
