@@ -40,6 +40,11 @@
 //!    the increment moves no frame corner by more than `tolerance`·2^k pixels;
 //! 3. reports the inverse of W as the previous → current map.
 //!
+//! **Gradient-selected blocks.** Levels 0 and 1 solve only the best `fine_fraction` of
+//! their 32×16-pixel blocks, scored by the current frame's gradient energy on the next
+//! coarser level (`select`; a fixed count, so the work stays bounded); levels 2 and 3,
+//! and the thesis's one step, are dense.
+//!
 //! With `levels` = 1 and `iterations` = 1, no robust weight and no saturation mask this
 //! is exactly the thesis's estimate ([`one_step`]).
 //!
@@ -86,7 +91,8 @@
 //! # Cost and memory
 //!
 //! Scratch: [`scratch_words`] = the pyramid planes (4/3·w·h words for five levels)
-//! plus six rows, 86 041 words at 340x185 (under the 3/2·w·h budget), and
+//! plus six rows and the block selections of levels 0 and 1, 86 413 words at 340x185
+//! (under the 3/2·w·h budget), and
 //! [`scratch_bytes`] = 32·w + 32 bytes (the opening's row rings and the min/max
 //! filter's two padded rows). Work is bounded by
 //! `levels × max(iterations, final_iterations)` passes whatever the pixels hold:
@@ -588,7 +594,8 @@ impl FlowReport {
 }
 
 /// `u32` scratch words the estimator needs for a `w`×`h` frame: the five pyramid
-/// planes (two pixels per word) and six rows of row buffers.
+/// planes (two pixels per word), six rows of row buffers and the block selections of
+/// levels 0 and 1.
 pub const fn scratch_words(w: usize, h: usize) -> usize {
     pyramid::Layout::new(w, h).total
 }
