@@ -84,7 +84,8 @@ pub fn select<'a>(
             }
             let mut e = 0u32;
             for x in xa..xb {
-                let bad = (mid[x - 1] | mid[x] | mid[x + 1] | up[x] | dn[x]) & (TAINT | TAINT << 16);
+                let bad =
+                    (mid[x - 1] | mid[x] | mid[x + 1] | up[x] | dn[x]) & (TAINT | TAINT << 16);
                 let gx = cur(mid[x + 1]) - cur(mid[x - 1]);
                 let gy = cur(dn[x]) - cur(up[x]);
                 // ≤ 2·32767² < 2^32; scaled down so a block's sum fits too
