@@ -918,6 +918,9 @@ fn finish(w_map: &Affine, width: usize, height: usize) -> Result<Affine, NoMotio
     w_map.inverse().ok_or(NoMotion::NonFinite)
 }
 
+/// Fewest blocks a level needs for its solve to use a selection of them.
+const MIN_BLOCKS: usize = 32;
+
 /// The blocks level `k` solves (`select`), scored on level k + 1; `None`: all pixels.
 fn choose_blocks<'a>(
     k: usize,
@@ -928,10 +931,18 @@ fn choose_blocks<'a>(
     planes: &[u32],
     region: &'a mut [u32],
 ) -> Option<&'a [u32]> {
-    if finest > k || levels <= k + 1 || !ge(1.0, fraction) || fraction >= 1.0 {
+    let (w0, h0) = layout.dims[k];
+    let (spans, bands) = select::grid(w0, h0);
+    // small levels stay dense: their pass is cheap, and a budget of a few blocks is too
+    // coarse (64x48 frames have six; 340x185 has 132 on level 0 and 36 on level 1)
+    if finest > k
+        || levels <= k + 1
+        || !ge(1.0, fraction)
+        || fraction >= 1.0
+        || spans * bands < MIN_BLOCKS
+    {
         return None;
     }
-    let (w0, h0) = layout.dims[k];
     let (lw1, lh1) = layout.dims[k + 1];
     let l1 = planes.get(layout.offset[k + 1]..layout.offset[k + 1] + lw1 * lh1)?;
     select::select(l1, lw1, lh1, w0, h0, fraction, region).map(|(m, _)| m)

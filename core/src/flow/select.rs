@@ -59,7 +59,8 @@ pub fn select<'a>(
     let sp = span(w);
     let (spans, bands) = grid(w, h);
     let nb = spans * bands;
-    if nb == 0 || spans > 64 || region.len() < words(w, h) || l1.len() < lw * lh || lw < 3 || lh < 3 {
+    if nb == 0 || spans > 64 || region.len() < words(w, h) || l1.len() < lw * lh || lw < 3 || lh < 3
+    {
         return None;
     }
     let (scores, rest) = region.split_at_mut(nb);
