@@ -207,6 +207,9 @@ struct Geom<'a> {
     cy: f32,
     /// Half-window in θ bins.
     k: usize,
+    /// [`Geom::window`] of each direction bin, as first θ bin << 16 | count (a table, so
+    /// the votes do not divide per pixel).
+    wins: [u32; canny::DIR_BINS],
 }
 
 /// (θ bins, ρ bins) for a frame, or `BadBins`.
@@ -246,7 +249,7 @@ impl<'a> Geom<'a> {
             e[2] = co.to_bits();
             e[3] = s.to_bits();
         }
-        Self {
+        let mut g = Self {
             tab,
             off: math::round(r_max * inv * 65536.0) as i32,
             w1: w as i32 - 1,
@@ -258,7 +261,15 @@ impl<'a> Geom<'a> {
             cx,
             cy,
             k,
+            wins: [0; canny::DIR_BINS],
+        };
+        for d in 0..canny::DIR_BINS {
+            let (s, n) = g.window_of(d as u8);
+            if let Some(v) = g.wins.get_mut(d) {
+                *v = ((s as u32) << 16) | n as u32;
+            }
         }
+        g
     }
 
     /// (cos θ_t, sin θ_t).
@@ -273,6 +284,12 @@ impl<'a> Geom<'a> {
     /// The bins a pixel of direction bin `d` votes for: (first θ index, count).
     #[inline]
     fn window(&self, d: u8) -> (usize, usize) {
+        let v = self.wins.get(d as usize).copied().unwrap_or(0);
+        ((v >> 16) as usize, (v & 0xFFFF) as usize)
+    }
+
+    /// [`Geom::window`] computed.
+    fn window_of(&self, d: u8) -> (usize, usize) {
         if 2 * self.k + 1 >= self.n_theta {
             return (0, self.n_theta);
         }
@@ -511,7 +528,9 @@ struct Band<'a> {
     b0: f32,
     da: f32,
     /// Largest minor coordinate.
-    minor_max: f32,
+    top: usize,
+    /// Bit d set when θ bin `t` is in the window of direction bin d ([`Geom::in_window`]).
+    dirs: u64,
     /// Slack of [`Band::cross_range`] (px).
     slack: f32,
 }
@@ -542,7 +561,10 @@ impl<'a> Band<'a> {
             a0: (lo + c_major * cm) / denom + c_minor,
             b0: (hi + c_major * cm) / denom + c_minor,
             da,
-            minor_max: extent as f32 - 1.0,
+            top: extent.saturating_sub(1),
+            dirs: (0..canny::DIR_BINS as u8)
+                .filter(|&d| g.in_window(d, t))
+                .fold(0u64, |m, d| m | (1u64 << (d & 63))),
             slack: SLACK,
         }
     }
@@ -614,7 +636,7 @@ impl Band<'_> {
     /// Whether (x, y) is an unused edge pixel whose vote for θ bin `t` fell in bin `r`.
     #[inline]
     fn member(&self, e: u8, x: usize, y: usize) -> bool {
-        if e & 0xC0 != EDGE || !self.g.in_window(canny::direction(e), self.t) {
+        if e & 0xC0 != EDGE || (self.dirs >> (canny::direction(e) & 63)) & 1 == 0 {
             return false;
         }
         self.g.rho_bin(self.t, x, y) == self.r
@@ -636,11 +658,13 @@ impl Band<'_> {
         let a = self.a0 + s * self.da;
         let b = self.b0 + s * self.da;
         let (a, b) = if a <= b { (a, b) } else { (b, a) };
-        // clamp(v, 0, minor_max) floored: the saturating cast takes negative values and
+        // clamp(v, 0, top) floored: the saturating cast takes negative values and
         // NaN to 0 and floors the rest, then the top is clamped in integers
-        let top = self.minor_max as usize;
-        let from = ((a - self.slack) as usize).min(top);
-        let to = ((b + self.slack) as usize).min(top);
+        // (through i32, whose saturating cast takes a few instructions where usize's
+        // takes a dozen: the same values, the top being far below i32::MAX)
+        let top = self.top;
+        let from = (((a - self.slack) as i32).max(0) as usize).min(top);
+        let to = (((b + self.slack) as i32).max(0) as usize).min(top);
         (from, to)
     }
 
@@ -1100,6 +1124,44 @@ mod tests {
             }
         }
         (n, sum)
+    }
+
+    #[test]
+    fn window_table_and_band_masks_match_the_computed_windows() {
+        for (dir_window, theta_step) in [
+            (10.0, 2.0),
+            (6.0, 2.0),
+            (10.0, 1.5),
+            (0.0, 3.0),
+            (90.0, 2.0),
+        ] {
+            let p = HoughParams {
+                dir_window,
+                theta_step,
+                ..HoughParams::DEFAULT
+            };
+            let (n_theta, _) = dims(W, H, &p).unwrap();
+            let mut tab = [0u32; 4 * THETA_BINS_MAX];
+            let g = Geom::new(W, H, &p, &mut tab);
+            for d in 0..canny::DIR_BINS as u8 {
+                let (s, n) = g.window_of(d);
+                assert_eq!(g.window(d), (s, n), "direction bin {d}");
+                for t in 0..n_theta {
+                    let (ct, st) = g.cos_sin(t);
+                    let band = Band::new(&g, t, 0, ct, st, W, H);
+                    let inside = (t + n_theta - s) % n_theta < n;
+                    assert_eq!(
+                        band.dirs >> d & 1 == 1,
+                        inside,
+                        "d {d}, t {t}, window ±{dir_window}"
+                    );
+                    assert_eq!(
+                        band.member(EDGE | d, 0, 0),
+                        inside && g.rho_bin(t, 0, 0) == 0
+                    );
+                }
+            }
+        }
     }
 
     #[test]
