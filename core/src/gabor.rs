@@ -699,6 +699,15 @@ mod tests {
     const W: usize = 220;
     const H: usize = 220;
 
+    /// White noise from a linear congruential generator seeded with `seed`.
+    fn noise_image(seed: u32) -> [u8; W * H] {
+        let mut rng = seed;
+        core::array::from_fn(|_| {
+            rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
+            (rng >> 24) as u8
+        })
+    }
+
     /// Area-sampled ideal step: `base` on the dark side, `base + contrast` on the side of
     /// the bright-side normal of `line` (infinite), 8x8 supersampling per pixel.
     fn step_image(line: &Line, base: f32, contrast: f32) -> [u8; W * H] {
@@ -887,12 +896,7 @@ mod tests {
         // naive: taps placed by the formulas in floating point, linear interpolation
         // between the two pixels of the column (row) in f64
         let p = GaborParams::DEFAULT;
-        let mut rng = 987u32;
-        let mut px = [0u8; W * H];
-        for v in px.iter_mut() {
-            rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
-            *v = (rng >> 24) as u8;
-        }
+        let px = noise_image(987);
         let img = ImageView::new(&px, W, H).unwrap();
         let at = |x: usize, y: usize| px[y * W + x] as f64;
         let mut checked = 0;
@@ -1025,12 +1029,7 @@ mod tests {
         // naive: evaluate the separable kernel tap by tap with the formulas, nearest
         // to nothing: the same bilinear sampling, weights recomputed with exp/sin.
         let p = GaborParams::DEFAULT;
-        let mut rng = 12345u32;
-        let mut px = [0u8; W * H];
-        for v in px.iter_mut() {
-            rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
-            *v = (rng >> 24) as u8;
-        }
+        let px = noise_image(12345);
         let img = ImageView::new(&px, W, H).unwrap();
         for &(n_along, filter) in &FILTERS {
             for t in 0..20 {
