@@ -11,6 +11,10 @@
 //!    [`crate::geometry`]. The top and bottom edges of a bar come out as opposite lines.
 //! 4. Segments with G ≥ `gamma_detect` (thesis: 0.02) are the detections, strongest
 //!    first. When more than [`D_MAX`] qualify the weakest are dropped and counted.
+//! 5. Beyond the thesis, two detections of one edge separated by at most `join_gap`
+//!    (40 px) are joined when the gap still shows the edge: its Gabor strength is at
+//!    least `join_ratio` (0.7) times the weaker piece's (a fading stretch), where a
+//!    member crossing in front leaves none (two visible edges); see [`join`].
 //!
 //! **Defaults for 340x185** (the thesis gives σ, the bins and γdetect; the rest are
 //! choices checked by the synthetic-bar and snow tests in `tests/tests/detector.rs` and
@@ -31,6 +35,7 @@ use crate::gabor::{self, GaborParams};
 use crate::geometry::Line;
 use crate::hough::{self, HoughParams, Segments};
 use crate::image::ImageView;
+use crate::math;
 use crate::param::{field, FieldInfo, ParamError, Tunable};
 
 /// Capacity of the per-frame detection list.
@@ -53,6 +58,12 @@ pub type Detections = heapless::Vec<Detection, D_MAX>;
 pub struct DetectParams {
     /// Minimum Gabor strength of a detection (thesis γdetect).
     pub gamma_detect: f32,
+    /// Longest gap (px) across which two collinear detections of the same edge are
+    /// joined when the gap still shows the edge (0: never).
+    pub join_gap: f32,
+    /// Smallest Gabor strength of the gap, as a fraction of the weaker detection's, for
+    /// a join: a fading stretch keeps part of the step, an occluding member none.
+    pub join_ratio: f32,
     /// Edge detection.
     pub canny: CannyParams,
     /// Line extraction.
@@ -65,6 +76,8 @@ impl DetectParams {
     /// Defaults (see the module doc).
     pub const DEFAULT: Self = Self {
         gamma_detect: 0.02,
+        join_gap: 40.0,
+        join_ratio: 0.7,
         canny: CannyParams::DEFAULT,
         hough: HoughParams::DEFAULT,
         gabor: GaborParams::DEFAULT,
@@ -85,6 +98,20 @@ impl Tunable for DetectParams {
             "minimum Gabor edge strength of a detection (contrast, 0..1)",
             0.0,
             1.0,
+            false,
+        ),
+        field(
+            "join_gap",
+            "longest gap joined between collinear detections of one edge (px, 0 = never)",
+            0.0,
+            1000.0,
+            false,
+        ),
+        field(
+            "join_ratio",
+            "smallest Gabor strength of a joined gap, as a fraction of the weaker detection's",
+            0.0,
+            10.0,
             false,
         ),
         field(
@@ -264,6 +291,8 @@ impl Tunable for DetectParams {
         let h = &self.hough;
         Some(match name {
             "gamma_detect" => self.gamma_detect as f64,
+            "join_gap" => self.join_gap as f64,
+            "join_ratio" => self.join_ratio as f64,
             "sigma" => c.sigma as f64,
             "decimate" => c.decimate as f64,
             "auto_thresholds" => c.auto as u8 as f64,
@@ -297,6 +326,8 @@ impl Tunable for DetectParams {
         let h = &mut self.hough;
         match name {
             "gamma_detect" => self.gamma_detect = v,
+            "join_gap" => self.join_gap = v,
+            "join_ratio" => self.join_ratio = v,
             "sigma" => c.sigma = v,
             "decimate" => c.decimate = value as u8,
             "auto_thresholds" => c.auto = value != 0.0,
@@ -359,6 +390,8 @@ pub struct DetectCounters {
     pub segments_dropped: u32,
     /// Frames skipped because the scratch or the bins did not fit (0 or 1 per frame).
     pub skipped: u32,
+    /// Pairs of detections of one edge joined across a gap.
+    pub joined: u32,
 }
 
 impl DetectCounters {
@@ -371,6 +404,7 @@ impl DetectCounters {
         peaks_dropped: 0,
         segments_dropped: 0,
         skipped: 0,
+        joined: 0,
     };
 
     /// Adds `o` into `self` (saturating), for running totals.
@@ -381,6 +415,7 @@ impl DetectCounters {
         self.peaks = self.peaks.saturating_add(o.peaks);
         self.peaks_dropped = self.peaks_dropped.saturating_add(o.peaks_dropped);
         self.segments_dropped = self.segments_dropped.saturating_add(o.segments_dropped);
+        self.joined = self.joined.saturating_add(o.joined);
         self.skipped = self.skipped.saturating_add(o.skipped);
     }
 }
@@ -467,8 +502,114 @@ pub fn detect(
             }
         }
     }
+    c.joined = join(img, params, out);
     out.sort_unstable_by(|a, b| b.strength.total_cmp(&a.strength));
     c
+}
+
+/// Step 5: joins pairs of detections of one edge separated by a gap of at most
+/// `join_gap` px where the edge is still there — same bright side, directions within
+/// the Hough `merge_angle`, the shorter's endpoints within `merge_distance` of the
+/// longer's line, and the Gabor strength of the gap segment at least `join_ratio` times
+/// the weaker's. The joined line runs along the longer's line over both, with its own
+/// strength (kept only if it still passes `gamma_detect`). Returns the number of joins.
+///
+/// Why: the Hough walk ends a run at a gap longer than `fill_gap` whatever caused it.
+/// Where a member crosses in front, the edge is gone (the gap's step is zero), and the
+/// two pieces are two visible edges; where the edge only fades (it passes in front of a
+/// brighter, farther member, or the light falls off), it is one edge, and two
+/// detections of it are one false positive under SPEC §5's one-to-one matching.
+///
+/// Cost: each join removes a detection, and each pass over the pairs either joins or
+/// ends, so at most D_MAX passes of D_MAX²/2 cheap tests and one Gabor evaluation per
+/// candidate gap.
+fn join(img: ImageView<'_, u8>, params: &DetectParams, out: &mut Detections) -> u32 {
+    if !(params.join_gap > 0.0) {
+        return 0;
+    }
+    let h = &params.hough;
+    let cos_max = math::cos(h.merge_angle * (core::f32::consts::PI / 180.0));
+    let mut joined = 0u32;
+    loop {
+        let mut found = None;
+        'pairs: for i in 0..out.len() {
+            for j in i + 1..out.len() {
+                let (Some(a), Some(b)) = (out.get(i), out.get(j)) else {
+                    continue;
+                };
+                if let Some(d) = join_pair(img, params, cos_max, a, b) {
+                    found = Some((i, j, d));
+                    break 'pairs;
+                }
+            }
+        }
+        let Some((i, j, d)) = found else {
+            return joined;
+        };
+        if let Some(slot) = out.get_mut(i) {
+            *slot = d;
+        }
+        out.swap_remove(j);
+        joined += 1;
+    }
+}
+
+/// The join of `a` and `b` when [`join`]'s rule allows it.
+fn join_pair(
+    img: ImageView<'_, u8>,
+    params: &DetectParams,
+    cos_max: f32,
+    a: &Detection,
+    b: &Detection,
+) -> Option<Detection> {
+    let (long, short) = if a.line.length() >= b.line.length() {
+        (a, b)
+    } else {
+        (b, a)
+    };
+    let (l, s) = (&long.line, &short.line);
+    let ll = l.length();
+    let ls = s.length();
+    if !(ll > 0.0 && ls > 0.0) {
+        return None;
+    }
+    let (ux, uy) = ((l.x2 - l.x1) / ll, (l.y2 - l.y1) / ll);
+    // same bright side: the directions agree (signed)
+    if ((s.x2 - s.x1) * ux + (s.y2 - s.y1) * uy) / ls < cos_max {
+        return None;
+    }
+    let along = |x: f32, y: f32| (x - l.x1) * ux + (y - l.y1) * uy;
+    let across = |x: f32, y: f32| math::abs(-(x - l.x1) * uy + (y - l.y1) * ux);
+    let md = params.hough.merge_distance;
+    if across(s.x1, s.y1) > md || across(s.x2, s.y2) > md {
+        return None;
+    }
+    let (t0, t1) = (along(s.x1, s.y1), along(s.x2, s.y2));
+    let (lo, hi) = (t0.min(t1), t0.max(t1));
+    // the gap between the facing ends, along the longer's line
+    let (g0, g1) = if lo >= ll {
+        (ll, lo)
+    } else if hi <= 0.0 {
+        (hi, 0.0)
+    } else {
+        return None;
+    };
+    if g1 - g0 > params.join_gap || g1 <= g0 {
+        return None;
+    }
+    let at = |t: f32| (l.x1 + t * ux, l.y1 + t * uy);
+    let ((x0, y0), (x1, y1)) = (at(g0), at(g1));
+    let gap = gabor::strength(img, &Line::new(x0, y0, x1, y1), &params.gabor);
+    if !(gap >= params.join_ratio * long.strength.min(short.strength)) {
+        return None;
+    }
+    let ((x0, y0), (x1, y1)) = (at(lo.min(0.0)), at(hi.max(ll)));
+    let line = Line::new(x0, y0, x1, y1);
+    let g = gabor::strength(img, &line, &params.gabor);
+    if g.is_nan() || g < params.gamma_detect {
+        return None;
+    }
+    Some(Detection { line, strength: g })
 }
 
 #[cfg(test)]
@@ -477,6 +618,89 @@ mod tests {
 
     const W: usize = 96;
     const H: usize = 64;
+
+    /// A step edge along y = 30 (bright below) from x = 10 to 150, with x in 60..90
+    /// either faded to `keep` of its contrast or covered by a bright member in front.
+    fn gap_scene(keep: f32, occluded: bool) -> [u8; 160 * 60] {
+        let mut img = [30u8; 160 * 60];
+        for y in 0..60 {
+            for x in 10..150 {
+                let gap = (60..90).contains(&x);
+                let v = if gap && occluded && (15..45).contains(&y) {
+                    60.0
+                } else if y < 30 {
+                    30.0
+                } else if gap {
+                    30.0 + 30.0 * keep
+                } else {
+                    60.0
+                };
+                img[y * 160 + x] = v as u8;
+            }
+        }
+        img
+    }
+
+    fn pieces(img: ImageView<'_, u8>) -> Detections {
+        let mut out = Detections::new();
+        for l in [
+            Line::new(12.0, 29.5, 58.0, 29.5),
+            Line::new(92.0, 29.5, 148.0, 29.5),
+        ] {
+            let strength = gabor::strength(img, &l, &GaborParams::DEFAULT);
+            assert!(strength > 0.08, "{strength}");
+            out.push(Detection { line: l, strength }).unwrap();
+        }
+        out
+    }
+
+    #[test]
+    fn a_faded_stretch_is_joined_and_an_occluded_one_is_not() {
+        let p = DetectParams::DEFAULT;
+        // faded to 80%: one edge, one detection over both pieces
+        let px = gap_scene(0.8, false);
+        let img = ImageView::new(&px, 160, 60).unwrap();
+        let mut out = pieces(img);
+        assert_eq!(join(img, &p, &mut out), 1);
+        assert_eq!(out.len(), 1);
+        let l = out[0].line;
+        assert!(
+            math::abs(l.x1 - 12.0) < 0.5 && math::abs(l.x2 - 148.0) < 0.5,
+            "{l:?}"
+        );
+        assert!(
+            math::abs(l.y1 - 29.5) < 0.1 && math::abs(l.y2 - 29.5) < 0.1,
+            "{l:?}"
+        );
+        // faded to 40%: below join_ratio 0.7, two edges
+        let px = gap_scene(0.4, false);
+        let img = ImageView::new(&px, 160, 60).unwrap();
+        let mut out = pieces(img);
+        assert_eq!(join(img, &p, &mut out), 0);
+        assert_eq!(out.len(), 2);
+        // a member in front: the step is gone over the gap, two visible edges
+        let px = gap_scene(1.0, true);
+        let img = ImageView::new(&px, 160, 60).unwrap();
+        let mut out = pieces(img);
+        assert_eq!(join(img, &p, &mut out), 0);
+        assert_eq!(out.len(), 2);
+        // joining off, or a gap longer than join_gap: nothing joined
+        let px = gap_scene(0.8, false);
+        let img = ImageView::new(&px, 160, 60).unwrap();
+        for (gap, ratio) in [(0.0, 0.7), (30.0, 0.7)] {
+            let q = DetectParams {
+                join_gap: gap,
+                join_ratio: ratio,
+                ..DetectParams::DEFAULT
+            };
+            let mut out = pieces(img);
+            assert_eq!(join(img, &q, &mut out), 0, "{gap}");
+        }
+        // the other bright side (a reversed piece) is another edge
+        let mut out = pieces(img);
+        out[1].line = out[1].line.reversed();
+        assert_eq!(join(img, &p, &mut out), 0);
+    }
 
     #[test]
     fn tunable_table_round_trips_every_field() {
