@@ -584,10 +584,12 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
         stack < report_value(&stdout, "stack_capacity_bytes"),
         "the stack used all the RAM above the statics: it may have overflowed into them"
     );
-    assert!(fp.bss >= state, "the pipeline state is in .bss, not .data");
+    // The state is a compile-time constant (`static mut PIPELINE: Compact =
+    // Compact::new()`): its initial image is in `.data`, copied from flash at reset, so
+    // no code builds it at run time and no stack frame can hold a temporary of it.
     assert!(
-        fp.data < 1024,
-        "no large initialised statics (.data = {})",
+        fp.data >= state && fp.data < state + 1024,
+        "the pipeline state is the initialised static in .data ({} bytes, state {state})",
         fp.data
     );
     assert!(
@@ -613,6 +615,11 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
         ),
         ("flash: .text", fp.text, 0.15),
         ("flash: .rodata", fp.rodata, 0.15),
+        (
+            "flash: .data image (the state's initial value)",
+            fp.data,
+            0.0,
+        ),
         (
             "flash total (+ vector table, .data image)",
             fp.flash(),

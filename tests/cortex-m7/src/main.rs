@@ -102,9 +102,13 @@ static mut PROFILE_BYTES: MaybeUninit<[u8; PIX]> = MaybeUninit::uninit();
 #[entry]
 fn main() -> ! {
     // Statics declared inside `#[entry]` are turned into safe `&'static mut` references
-    // by cortex-m-rt (the entry runs once). `MaybeUninit` keeps them out of `.data`, so
-    // no flash holds their initial image; `write` builds the value in place.
-    static mut PIPELINE: MaybeUninit<Compact> = MaybeUninit::uninit();
+    // by cortex-m-rt (the entry runs once). `Compact::new()` is a `const fn`, so the
+    // state is evaluated at compile time: its image sits in `.data` (and so in flash),
+    // the reset handler copies it to RAM, and no code builds it at run time. Building it
+    // at run time (`MaybeUninit::write(Compact::new())`) left it to LLVM whether the
+    // 1 MB value went straight into the static or through a stack temporary, which
+    // overflowed the stack (docs/target.md).
+    static mut PIPELINE: Compact = Compact::new();
 
     let setup_stack = stack::Probe::paint();
     // IEEE 754 arithmetic, as on the host: no flush-to-zero, no default NaN, round to
@@ -120,7 +124,7 @@ fn main() -> ! {
     println!("calibration_measured_instructions={}", cal.measured);
     println!("instructions_per_tick={}", clock::INSTRUCTIONS_PER_TICK);
 
-    let pipe: &'static mut Compact = PIPELINE.write(Compact::new());
+    let pipe: &'static mut Compact = PIPELINE;
     #[allow(unsafe_code, clippy::deref_addrof)]
     // SAFETY: `FRAME` is named only here, and `main` runs once and never returns, so
     // this is the only reference to it that ever exists.
