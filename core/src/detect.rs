@@ -11,10 +11,12 @@
 //!    [`crate::geometry`]. The top and bottom edges of a bar come out as opposite lines.
 //! 4. Segments with G ≥ `gamma_detect` (thesis: 0.02) are the detections, strongest
 //!    first. When more than [`D_MAX`] qualify the weakest are dropped and counted.
-//! 5. Beyond the thesis, two detections of one edge separated by at most `join_gap`
-//!    (40 px) are joined when the gap still shows the edge: its Gabor strength is at
-//!    least `join_ratio` (0.7) times the weaker piece's (a fading stretch), where a
-//!    member crossing in front leaves none (two visible edges); see [`join`].
+//! 5. Beyond the thesis, and off by default (`join_gap` = 0; 40 px is the tested
+//!    setting), two detections of one edge separated by at most `join_gap` are joined
+//!    when the gap still shows the edge: its Gabor strength is at least `join_ratio`
+//!    (0.7) times the weaker piece's (a fading stretch), where a member crossing in
+//!    front leaves none (two visible edges); see [`join`]. It cuts the detector's
+//!    false positives by a fifth to two fifths, but the full system's errors not.
 //!
 //! **Defaults for 340x185** (the thesis gives σ, the bins and γdetect; the rest are
 //! choices checked by the synthetic-bar and snow tests in `tests/tests/detector.rs` and
@@ -76,7 +78,7 @@ impl DetectParams {
     /// Defaults (see the module doc).
     pub const DEFAULT: Self = Self {
         gamma_detect: 0.02,
-        join_gap: 40.0,
+        join_gap: 0.0,
         join_ratio: 0.7,
         canny: CannyParams::DEFAULT,
         hough: HoughParams::DEFAULT,
@@ -524,7 +526,8 @@ pub fn detect(
 /// ends, so at most D_MAX passes of D_MAX²/2 cheap tests and one Gabor evaluation per
 /// candidate gap.
 fn join(img: ImageView<'_, u8>, params: &DetectParams, out: &mut Detections) -> u32 {
-    if !(params.join_gap > 0.0) {
+    // validated finite and ≥ 0
+    if params.join_gap <= 0.0 {
         return 0;
     }
     let h = &params.hough;
@@ -600,7 +603,9 @@ fn join_pair(
     let at = |t: f32| (l.x1 + t * ux, l.y1 + t * uy);
     let ((x0, y0), (x1, y1)) = (at(g0), at(g1));
     let gap = gabor::strength(img, &Line::new(x0, y0, x1, y1), &params.gabor);
-    if !(gap >= params.join_ratio * long.strength.min(short.strength)) {
+    // a NaN strength joins nothing
+    let strong = gap >= params.join_ratio * long.strength.min(short.strength);
+    if !strong {
         return None;
     }
     let ((x0, y0), (x1, y1)) = (at(lo.min(0.0)), at(hi.max(ll)));
@@ -656,7 +661,11 @@ mod tests {
 
     #[test]
     fn a_faded_stretch_is_joined_and_an_occluded_one_is_not() {
-        let p = DetectParams::DEFAULT;
+        // the join is off by default (docs/detector.md); the tested setting
+        let p = DetectParams {
+            join_gap: 40.0,
+            ..DetectParams::DEFAULT
+        };
         // faded to 80%: one edge, one detection over both pieces
         let px = gap_scene(0.8, false);
         let img = ImageView::new(&px, 160, 60).unwrap();
@@ -684,9 +693,11 @@ mod tests {
         let mut out = pieces(img);
         assert_eq!(join(img, &p, &mut out), 0);
         assert_eq!(out.len(), 2);
-        // joining off, or a gap longer than join_gap: nothing joined
+        // joining off (the default), or a gap longer than join_gap: nothing joined
         let px = gap_scene(0.8, false);
         let img = ImageView::new(&px, 160, 60).unwrap();
+        let mut out = pieces(img);
+        assert_eq!(join(img, &DetectParams::DEFAULT, &mut out), 0);
         for (gap, ratio) in [(0.0, 0.7), (30.0, 0.7)] {
             let q = DetectParams {
                 join_gap: gap,
