@@ -1,17 +1,63 @@
 //! The one door to floating-point functions.
 //!
 //! Every transcendental or rounding function the core uses goes through here, backed by
-//! `libm`, so the core computes bit-identical results on the host (where `std` would
+//! `libm` (the square root by the FPU on 32-bit Arm, correctly rounded like libm's), so the core computes bit-identical results on the host (where `std` would
 //! otherwise supply platform implementations) and on bare-metal targets. `clippy.toml`
 //! forbids the inherent `f32` methods to keep it that way.
 //!
 //! Fast approximations (from `micromath`) live behind names starting with `fast_`, each
 //! with its error bound stated and tested at the end of this file.
 
-/// Square root.
+/// Square root, correctly rounded (IEEE 754 round to nearest) on every target: libm's
+/// `sqrtf` (itself `sqrtss` on x86 with SSE2), and on 32-bit Arm with a hardware FPU
+/// (`eabihf`, e.g. the Cortex-M7) the FPU's `vsqrt.f32`, which is correctly rounded too,
+/// so both give the same bits for every non-negative input. `libm` has no Arm
+/// implementation and its software square root costs tens of instructions per call;
+/// the Cortex-M7 firmware checks the two against each other over 2^20 inputs at start
+/// (tests/cortex-m7).
 #[inline]
 pub fn sqrt(x: f32) -> f32 {
-    libm::sqrtf(x)
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    {
+        vsqrt(x)
+    }
+    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    {
+        libm::sqrtf(x)
+    }
+}
+
+/// `vsqrt.f32` of the Arm FPU.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+#[allow(unsafe_code)]
+#[inline]
+fn vsqrt(x: f32) -> f32 {
+    let mut bits = x.to_bits();
+    // SAFETY: the block uses only core registers as operands (Rust's `sreg` class needs
+    // the `vfp2` feature, which the single-precision `thumbv7em-none-eabihf` FPU does
+    // not claim) and borrows FPU register s0, which it restores: it saves s0 in `save`,
+    // moves `bits` into s0, takes `vsqrt.f32` in place, moves the result back into
+    // `bits` and reloads s0 from `save`, so every register but the two declared
+    // operands holds what it held before. It reads and writes no memory (`nomem`) and no
+    // stack (`nostack`) and leaves the APSR condition flags alone (`preserves_flags`);
+    // the result depends only on the input and the FPSCR rounding mode, which Rust code
+    // never changes (`pure`). Its only other effect is FPSCR's cumulative exception
+    // bits, which no Rust code reads. Every `eabihf` target has a VFP unit with
+    // `vsqrt.f32` and s0 (the firmware's build checks that it assembles and its start-up
+    // check that it agrees with libm).
+    unsafe {
+        core::arch::asm!(
+            "vmov {save}, s0",
+            "vmov s0, {bits}",
+            "vsqrt.f32 s0, s0",
+            "vmov {bits}, s0",
+            "vmov s0, {save}",
+            bits = inout(reg) bits,
+            save = out(reg) _,
+            options(pure, nomem, nostack, preserves_flags)
+        );
+    }
+    f32::from_bits(bits)
 }
 
 /// e^x.

@@ -123,6 +123,8 @@ fn main() -> ! {
     println!("calibration_loop_instructions={}", cal.expected);
     println!("calibration_measured_instructions={}", cal.measured);
     println!("instructions_per_tick={}", clock::INSTRUCTIONS_PER_TICK);
+    let checked = check_sqrt();
+    println!("sqrt_checked={checked}");
 
     let pipe: &'static mut Compact = PIPELINE;
     #[allow(unsafe_code, clippy::deref_addrof)]
@@ -411,6 +413,43 @@ fn parse_args<'a>(words: &[&'a str], pipe: &mut Compact) -> Args<'a> {
 }
 
 /// Prints `error=...` and exits with status 1.
+/// The core's square root (the FPU's `vsqrt.f32` on this target) against libm's
+/// software `sqrtf`, which the host's `sqrtss` matches: both are correctly rounded, so
+/// they must agree bit for bit. Checks 2^20 non-negative inputs spread evenly over the
+/// bit patterns from +0 to +inf (subnormals included) and the last finite value, and
+/// stops the firmware at the first difference. Returns how many were checked.
+fn check_sqrt() -> u32 {
+    const STEP: u32 = 0x7f80_0000 >> 20;
+    let mut n = 0;
+    let mut bits = 0u32;
+    while bits <= 0x7f80_0000 {
+        // (NaN inputs are left out: the FPU keeps a NaN's payload, as x86's `sqrtss`
+        // does, where libm's software version returns the default NaN.)
+        for b in [bits, bits | 1, bits.saturating_sub(1)] {
+            if b > 0x7f80_0000 {
+                continue;
+            }
+            let x = f32::from_bits(b);
+            let (ours, reference) = (snowline_core::math::sqrt(x), libm::sqrtf(x));
+            if ours.to_bits() != reference.to_bits() {
+                println!(
+                    "sqrt(0x{b:08x}) = 0x{:08x}, libm 0x{:08x}",
+                    ours.to_bits(),
+                    reference.to_bits()
+                );
+                fail("the core's square root differs from libm's on this target");
+            }
+            n += 1;
+        }
+        bits += STEP;
+    }
+    let x = f32::MAX;
+    if snowline_core::math::sqrt(x).to_bits() != libm::sqrtf(x).to_bits() {
+        fail("the core's square root differs from libm's at f32::MAX");
+    }
+    n + 1
+}
+
 fn fail(msg: &str) -> ! {
     println!("error={}", msg);
     semihosting::process::exit(1)
