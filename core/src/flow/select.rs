@@ -68,8 +68,10 @@ pub fn select<'a>(
     let masks = &mut rest[..2 * bands];
     scores.fill(0);
     masks.fill(0);
-    // level-1 pixel (x, y) sits at level-0 (2x, 2y)
-    let cur = |q: u32| ((q >> 16) & VALUE_MASK) as i32;
+    // level-1 pixel (x, y) sits at level-0 (2x, 2y); the current frame's 15-bit value
+    // as i16, so that the differences below are i16 too (|Δ| ≤ 32767) and their squares
+    // i16 × i16 → i32 products, which vectorise (SSE2 has no 32-bit lane multiply)
+    let cur = |q: u32| ((q >> 16) & VALUE_MASK) as i16;
     for y in 1..lh - 1 {
         let band = ((2 * y - 1) / BLOCK_ROWS).min(bands - 1);
         let (up, mid, dn) = (
@@ -83,18 +85,30 @@ pub fn select<'a>(
             if xa >= xb {
                 continue;
             }
-            let mut e = 0u32;
-            for x in xa..xb {
-                let bad =
-                    (mid[x - 1] | mid[x] | mid[x + 1] | up[x] | dn[x]) & (TAINT | TAINT << 16);
-                let gx = cur(mid[x + 1]) - cur(mid[x - 1]);
-                let gy = cur(dn[x]) - cur(up[x]);
-                // ≤ 2·32767² < 2^32; scaled down so a block's sum fits too
-                let g = ((gx * gx) as u32 + (gy * gy) as u32) >> 8;
-                e = e.saturating_add(if bad != 0 { 0 } else { g });
-            }
             let s = &mut scores[band * spans + j];
-            *s = s.saturating_add(e);
+            // each pixel adds g < 2^23, so a run of at most 512 pixels sums in u32
+            // without wrapping; the runs' sums saturate into the score, which is then
+            // min(Σ g, u32::MAX) in any order (all terms are non-negative)
+            for a in (xa..xb).step_by(512) {
+                let b = (a + 512).min(xb);
+                let mut e = 0u32;
+                for ((((&l, &c), &r), &u), &d) in mid[a - 1..b - 1]
+                    .iter()
+                    .zip(&mid[a..b])
+                    .zip(&mid[a + 1..b + 1])
+                    .zip(&up[a..b])
+                    .zip(&dn[a..b])
+                {
+                    let bad = (l | c | r | u | d) & (TAINT | TAINT << 16);
+                    let gx = cur(r).wrapping_sub(cur(l)) as i32;
+                    let gy = cur(d).wrapping_sub(cur(u)) as i32;
+                    // ≤ 2·32767² < 2^31; scaled down so a block's sum fits too
+                    let g = ((gx * gx + gy * gy) as u32) >> 8;
+                    // branch-free: tainted pixels add nothing
+                    e = e.wrapping_add(g & 0u32.wrapping_sub((bad == 0) as u32));
+                }
+                *s = s.saturating_add(e);
+            }
         }
     }
     // the k-th largest score is the threshold; blocks above it are taken, then blocks
@@ -199,6 +213,77 @@ mod tests {
         for f in [0.1f32, 0.25, 0.5, 1.0] {
             let (_, taken) = select(&p, lw, lh, w, h, f, &mut region).unwrap();
             assert_eq!(taken, ((f * nb as f32) as usize + 1).min(nb), "{f}");
+        }
+    }
+
+    /// The block scores directly: per pixel, saturating, as the module docs define them.
+    fn naive_scores(l1: &[u32], lw: usize, lh: usize, w: usize, h: usize) -> TestBuf<u32> {
+        let sp = span(w);
+        let (spans, bands) = grid(w, h);
+        let mut scores = TestBuf::new(0u32, spans * bands);
+        let cur = |q: u32| ((q >> 16) & VALUE_MASK) as i64;
+        for y in 1..lh - 1 {
+            let band = ((2 * y - 1) / BLOCK_ROWS).min(bands - 1);
+            for x in 1..lw - 1 {
+                let j = 2 * x / sp;
+                if j >= spans {
+                    continue;
+                }
+                let at = |xx: usize, yy: usize| l1[yy * lw + xx];
+                let taint = [
+                    at(x - 1, y),
+                    at(x, y),
+                    at(x + 1, y),
+                    at(x, y - 1),
+                    at(x, y + 1),
+                ]
+                .iter()
+                .any(|&q| q & (TAINT | TAINT << 16) != 0);
+                let gx = cur(at(x + 1, y)) - cur(at(x - 1, y));
+                let gy = cur(at(x, y + 1)) - cur(at(x, y - 1));
+                let g = if taint {
+                    0
+                } else {
+                    ((gx * gx + gy * gy) >> 8) as u32
+                };
+                let s = &mut scores[band * spans + j];
+                *s = s.saturating_add(g);
+            }
+        }
+        scores
+    }
+
+    #[test]
+    fn block_scores_equal_the_naive_per_pixel_sums() {
+        // random values over the whole 15-bit range (the largest squares), scattered
+        // taint in both halves, widths whose spans end short of the level's edge
+        for (w, h, seed) in [
+            (340usize, 185usize, 1u32),
+            (97, 41, 2),
+            (64, 48, 3),
+            (130, 35, 4),
+        ] {
+            let (lw, lh) = (w.div_ceil(2), h.div_ceil(2));
+            let mut p = TestBuf::new(0u32, lw * lh);
+            let mut st = seed.wrapping_mul(2_654_435_761) | 1;
+            for q in p.iter_mut() {
+                st ^= st << 13;
+                st ^= st >> 17;
+                st ^= st << 5;
+                let (a, b) = (st & VALUE_MASK, (st >> 15) & VALUE_MASK);
+                // every 64th word tainted in one half or the other
+                let t = match st >> 30 {
+                    0 if st & 0x3F00 == 0 => TAINT,
+                    1 if st & 0x3F00 == 0 => TAINT << 16,
+                    _ => 0,
+                };
+                *q = a | b << 16 | t;
+            }
+            let mut region = TestBuf::new(0u32, words(w, h));
+            select(&p, lw, lh, w, h, 0.5, &mut region).unwrap();
+            let want = naive_scores(&p, lw, lh, w, h);
+            assert_eq!(&region[..want.len()], &want[..], "{w}x{h}");
+            assert!(want.iter().any(|&s| s > 0));
         }
     }
 }
