@@ -441,7 +441,7 @@ fn accumulate<const ROBUST: bool, const CHECK: bool>(
         mr[1] += t1;
         mr[2] += ys * t0;
     }
-    m.weight += s[13];
+    m.weight += if ROBUST || CHECK { s[13] } else { fidx(n) };
     m.residual += s[14];
 }
 
@@ -486,7 +486,11 @@ fn pixel<const ROBUST: bool, const CHECK: bool>(
     acc[10][l] += xs * rx;
     acc[11][l] += ry;
     acc[12][l] += xs * ry;
-    acc[13][l] += w;
+    // Σw counts the pixels when every weight is 1 (the sums are exact integers, so the
+    // count is added per row instead)
+    if ROBUST || CHECK {
+        acc[13][l] += w;
+    }
     acc[14][l] += w * gt * gt;
 }
 
