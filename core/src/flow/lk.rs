@@ -306,8 +306,8 @@ fn warp_step<const VX: bool, const VY: bool>(a: StepArgs<'_>) -> bool {
         // branch-free (masks), so every variant vectorises alike
         let cx = (VX && fx >= 1.0) as u32;
         let cy = (VY && fy >= 1.0) as u32;
-        let fx = crate::math::clamp(fx - cx as i32 as f32, 0.0, 1.0);
-        let fy = crate::math::clamp(fy - cy as i32 as f32, 0.0, 1.0);
+        let fx = clamp01(fx - cx as i32 as f32);
+        let fy = clamp01(fy - cy as i32 as f32);
         let (mx, my) = (0u32.wrapping_sub(cx), 0u32.wrapping_sub(cy));
         let selx = |p: u32, q: u32| p ^ ((p ^ q) & mx);
         let sely = |p: u32, q: u32| p ^ ((p ^ q) & my);
@@ -335,6 +335,19 @@ fn warp_step<const VX: bool, const VY: bool>(a: StepArgs<'_>) -> bool {
             true
         }
         _ => false,
+    }
+}
+
+/// `math::clamp(x, 0.0, 1.0)` for the non-NaN fractions of [`warp_step`] (its callers'
+/// checks keep the source points finite), written as two compare-and-picks that map to
+/// one SIMD max and one min each (`math::clamp` sends NaN to 0, which costs blends).
+#[inline(always)]
+fn clamp01(x: f32) -> f32 {
+    let x = if x < 0.0 { 0.0 } else { x };
+    if x > 1.0 {
+        1.0
+    } else {
+        x
     }
 }
 
