@@ -324,9 +324,12 @@ fn warp_step<const VX: bool, const VY: bool>(a: StepArgs<'_>) -> bool {
         let bot = v(p10) + fx * (v(p11) - v(p10));
         let val = (top + fy * (bot - top)) * UNIT;
         let b = fix(cc[l] >> 16) * UNIT;
+        // a tainted tap makes the pixel NaN: its bits ORed with a quiet NaN's (some NaN,
+        // which is all the accumulation tests; one OR instead of a blend)
         let bad = (p00 | p01 | p10 | p11 | cc[l] >> 16) & TAINT != 0;
-        sv[l] = if bad { f32::NAN } else { val + b }.to_bits();
-        dv[l] = if bad { f32::NAN } else { val - b }.to_bits();
+        let nan = f32::NAN.to_bits() & 0u32.wrapping_sub(bad as u32);
+        sv[l] = (val + b).to_bits() | nan;
+        dv[l] = (val - b).to_bits() | nan;
     }
     match (s.get_mut(x..x + WCHUNK), d.get_mut(x..x + WCHUNK)) {
         (Some(so), Some(dout)) => {
