@@ -128,9 +128,11 @@ pub fn fill_range(
             {
                 let a = fix(p) * UNIT;
                 let b = fix(p >> 16) * UNIT;
+                // tainted: some NaN (see `warp_step`)
                 let bad = p & (TAINT | TAINT << 16) != 0;
-                *sv = if bad { f32::NAN } else { a + b }.to_bits();
-                *dv = if bad { f32::NAN } else { a - b }.to_bits();
+                let nan = f32::NAN.to_bits() & 0u32.wrapping_sub(bad as u32);
+                *sv = (a + b).to_bits() | nan;
+                *dv = (a - b).to_bits() | nan;
             }
         }
         Some(m) => warp_row(plane, w, h, y, m, row, xa, xb, s, d),
@@ -325,7 +327,7 @@ fn warp_step<const VX: bool, const VY: bool>(a: StepArgs<'_>) -> bool {
         let val = (top + fy * (bot - top)) * UNIT;
         let b = fix(cc[l] >> 16) * UNIT;
         // a tainted tap makes the pixel NaN: its bits ORed with a quiet NaN's (some NaN,
-        // which is all the accumulation tests; one OR instead of a blend)
+        // which is all the accumulation tests for; one OR instead of a blend)
         let bad = (p00 | p01 | p10 | p11 | cc[l] >> 16) & TAINT != 0;
         let nan = f32::NAN.to_bits() & 0u32.wrapping_sub(bad as u32);
         sv[l] = (val + b).to_bits() | nan;
