@@ -11,8 +11,10 @@
 //! any gradient never are). The budget is a count, so the work is bounded whatever the
 //! frames hold. `lk::pass_blocks` solves the selected blocks.
 //!
-//! Cost: one pass over level 1 (≈ 6 integer operations per pixel) and a sort of the
-//! block scores (253 blocks at 340x185).
+//! Cost: one pass over level 1 (vectorised: `i16` differences, `i16 × i16 → i32`
+//! squares, a taint mask instead of a branch) and a sort of the block scores (132
+//! blocks at 340x185; level 1's selection, scored on level 2, has 36): 0.39 M
+//! instructions per estimate for both on x86-64 (0.74 M before the vectorisation).
 
 use super::lk::BLOCK_ROWS;
 use super::pyramid::{TAINT, VALUE_MASK};
