@@ -8,20 +8,39 @@
 //! Fast approximations (from `micromath`) live behind names starting with `fast_`, each
 //! with its error bound stated and tested at the end of this file.
 
-/// Square root, correctly rounded (IEEE 754 round to nearest) on every target: libm's
-/// `sqrtf` (itself `sqrtss` on x86 with SSE2), and on 32-bit Arm with a hardware FPU
-/// (`eabihf`, e.g. the Cortex-M7) the FPU's `vsqrt.f32`, which is correctly rounded too,
-/// so both give the same bits for every non-negative input. `libm` has no Arm
-/// implementation and its software square root costs tens of instructions per call;
-/// the Cortex-M7 firmware checks the two against each other over 2^20 inputs at start
-/// (tests/cortex-m7).
+/// Square root, correctly rounded (IEEE 754 round to nearest) on every target, so all
+/// give the same bits for every non-negative input: SSE's `sqrtss` on x86_64 (through
+/// the intrinsics, so that AVX builds encode it as `vsqrtss`, docs/detector.md), on
+/// 32-bit Arm with a hardware FPU (`eabihf`, e.g. the Cortex-M7) the FPU's
+/// `vsqrt.f32`, elsewhere libm's `sqrtf`. `libm` has no Arm implementation and its
+/// software square root costs tens of instructions per call; the Cortex-M7 firmware
+/// checks the FPU's against it over 3 million inputs at start (tests/cortex-m7).
 #[inline]
 pub fn sqrt(x: f32) -> f32 {
     #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
     {
         vsqrt(x)
     }
-    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SSE's `sqrtss` through the intrinsic (not libm's, which is the same instruction
+        // in an `asm!` block): the compiler encodes it as VEX `vsqrtss` when the build
+        // enables AVX (`-C target-cpu=x86-64-v3` or `native`). libm's legacy-encoded
+        // `sqrtss` inside AVX code stalls on every call (SSE/AVX transitions):
+        // docs/detector.md measured the detector 9–11x slower that way.
+        use core::arch::x86_64::{_mm_cvtss_f32, _mm_set_ss, _mm_sqrt_ss};
+        #[allow(unsafe_code)]
+        // SAFETY: the three intrinsics need only SSE, which every x86_64 target has
+        // (it is part of the x86_64 baseline, so the feature is always enabled), and
+        // they operate on values in registers: no memory is read or written.
+        unsafe {
+            _mm_cvtss_f32(_mm_sqrt_ss(_mm_set_ss(x)))
+        }
+    }
+    #[cfg(not(any(
+        all(target_arch = "arm", target_abi = "eabihf"),
+        target_arch = "x86_64"
+    )))]
     {
         libm::sqrtf(x)
     }
@@ -195,6 +214,28 @@ pub fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sqrt_equals_libm_bit_for_bit_from_zero_to_infinity() {
+        // every exponent, subnormals and +inf included, as the firmware's start-up check
+        let mut bits = 0u32;
+        let mut n = 0;
+        while bits <= 0x7f80_0000 {
+            for b in [bits, bits | 1, bits.saturating_sub(1)] {
+                if b > 0x7f80_0000 {
+                    continue;
+                }
+                let x = f32::from_bits(b);
+                assert_eq!(sqrt(x).to_bits(), libm::sqrtf(x).to_bits(), "sqrt({x:e})");
+                n += 1;
+            }
+            bits += 0x7f80_0000 >> 16;
+        }
+        assert!(n > 190_000, "{n}");
+        assert_eq!(sqrt(-0.0).to_bits(), (-0.0f32).to_bits());
+        assert!(sqrt(-1.0).is_nan());
+        assert_eq!(sqrt(f32::MAX), libm::sqrtf(f32::MAX));
+    }
 
     #[test]
     fn fast_exp_relative_error_is_within_bound_on_weight_range() {
