@@ -663,6 +663,24 @@ impl Filter {
         }
     }
 
+    /// Cuts `lo` px off the p1 end and `hi` px off the p2 end of every particle, measured
+    /// along the unit direction `dir` of the mean (the pool trims a track to the stretch
+    /// the image supports): each centre moves by (lo − hi)/2 along `dir`, each half-length
+    /// shrinks by (lo + hi)/2 (clamped as everywhere). Non-finite inputs change nothing.
+    pub fn trim(&mut self, lo: f32, hi: f32, dir: (f32, f32), cfg: &FilterConfig) {
+        if !(lo.is_finite() && hi.is_finite() && dir.0.is_finite() && dir.1.is_finite()) {
+            return;
+        }
+        let shift = 0.5 * (lo - hi);
+        let shrink = 0.5 * (lo + hi);
+        let n = self.n as usize;
+        for p in self.particles.iter_mut().take(n) {
+            p.cx += shift * dir.0;
+            p.cy += shift * dir.1;
+            p.half_len = cfg.clamp_len(p.half_len - shrink);
+        }
+    }
+
     /// One frame after [`apply_motion`](Self::apply_motion): propose (eq. 3.5) with the
     /// matched detection `det` (α = 0 when `None`), weight by `score` (eqs. 3.6–3.7),
     /// estimate the mean (eq. 3.8), resample. `score` gets each proposed particle's line

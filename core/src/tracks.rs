@@ -22,6 +22,13 @@
 //!    and has not failed on more than `patience` frames in a row: a confirmed edge may
 //!    coast, unreported, through a short occlusion or a blanked-out stretch. Trackers
 //!    whose mean leaves the frame are removed as well (`exited`).
+//!    A tracker that passed is then **fitted to the image** ([`step_evidence`] along its
+//!    mean line extended by `trim_extend` at both ends; unsupported stretches of at most
+//!    `trim_gap` bridged): an end reaching more than `trim_gap` past the supported run
+//!    that overlaps it most is cut back (an occluding member, the edge's end), an end
+//!    short of it grows to it, particles alike. So a track does not span an occluder (the
+//!    piece beyond gets its own detection's tracker) and fragments of one edge grow until
+//!    they merge. `trim_contrast` = 0 turns this off.
 //! 4. **Spawn.** Detections that matched no tracker start new trackers, strongest first,
 //!    with particles drawn around the detection (eq. 3.4); a newborn then runs one
 //!    filter step on the same frame with zero motion (Algorithm 7 line 9) and the
@@ -68,7 +75,9 @@
 //! the same way ([`gabor::strength_axis`], [`gabor::modified_strength_axis_given`]).
 //! With 32 trackers × 30 particles that is 960 coarse
 //! and 32 full Gabor evaluations and 32 modified Gabor evaluations, whatever the image
-//! contains. No allocation; the pool is `M_MAX`·540 + 4 bytes, `const fn new()`.
+//! contains. The fit reads at most [`STATIONS`]·4 pixels per tracker and one more full
+//! Gabor strength when it moved an end. No allocation; the pool is `M_MAX`·540 + 4 bytes,
+//! `const fn new()`.
 
 use crate::detect::Detection;
 use crate::flow::Motion;
@@ -146,6 +155,15 @@ pub struct TrackParams {
     /// Frames without a matched detection after which a confirmed tracker is no longer
     /// protected from replacement (0: confirmed trackers are never stale).
     pub stale_after: u32,
+    /// Edge evidence: the local step (contrast, 0..1 like G) a stretch of a track's line
+    /// needs to count as supported by the image; a track is trimmed to its supported
+    /// run (0: no trimming).
+    pub trim_contrast: f32,
+    /// Longest unsupported stretch (px) that does not cut a track's line.
+    pub trim_gap: f32,
+    /// How far (px) beyond its ends a track's line is checked for edge evidence, and
+    /// grown per frame where the image supports it (0: trim only).
+    pub trim_extend: f32,
 }
 
 impl TrackParams {
@@ -172,6 +190,9 @@ impl TrackParams {
         pool_size: M_MAX as u32,
         replace: 1,
         stale_after: 0,
+        trim_contrast: 0.015,
+        trim_gap: 3.0,
+        trim_extend: 10.0,
     };
 
     fn filter_config(&self, width: usize, height: usize) -> FilterConfig {
@@ -298,6 +319,27 @@ impl Tunable for TrackParams {
             1000.0,
             true,
         ),
+        field(
+            "trim_contrast",
+            "local edge step (0..1 contrast) a stretch of a track needs to count as seen; unsupported stretches longer than trim_gap cut the track (0 = off)",
+            0.0,
+            1.0,
+            false,
+        ),
+        field(
+            "trim_gap",
+            "longest unsupported stretch (px) that does not cut a track",
+            0.0,
+            1000.0,
+            false,
+        ),
+        field(
+            "trim_extend",
+            "how far (px) beyond its ends a track is checked for edge evidence and grown per frame where it continues (0 = trim only)",
+            0.0,
+            1000.0,
+            false,
+        ),
     ];
 
     fn get(&self, name: &str) -> Option<f64> {
@@ -322,6 +364,9 @@ impl Tunable for TrackParams {
             "pool_size" => self.pool_size as f64,
             "replace" => self.replace as f64,
             "stale_after" => self.stale_after as f64,
+            "trim_contrast" => self.trim_contrast as f64,
+            "trim_gap" => self.trim_gap as f64,
+            "trim_extend" => self.trim_extend as f64,
             _ => return None,
         })
     }
@@ -349,6 +394,9 @@ impl Tunable for TrackParams {
             "pool_size" => self.pool_size = value as u32,
             "replace" => self.replace = value as u32,
             "stale_after" => self.stale_after = value as u32,
+            "trim_contrast" => self.trim_contrast = v,
+            "trim_gap" => self.trim_gap = v,
+            "trim_extend" => self.trim_extend = v,
             _ => {}
         }
     }
@@ -429,6 +477,77 @@ pub trait EdgeScorer {
         let _ = strength;
         self.support(line)
     }
+    /// Where the image shows the edge along `line`: bit i of the mask is set when
+    /// station i of `n` (evenly spaced over the line, station i covering
+    /// [i, i + 1)·L/n from p1) sees a step of at least `min_step` (contrast, 0..1) with
+    /// the line's bright side. Returns (mask, n), n ≤ [`STATIONS`]; n = 0 (the default)
+    /// means no evidence, and the track is neither trimmed nor grown.
+    fn evidence(&self, line: &Line, min_step: f32) -> (u64, usize) {
+        let _ = (line, min_step);
+        (0, 0)
+    }
+}
+
+/// Stations of [`EdgeScorer::evidence`] along a line (at most; one per 2 px).
+pub const STATIONS: usize = 64;
+
+/// The image's local edge step along `line` (see [`EdgeScorer::evidence`]): at each
+/// station the mean of the pixels 1.5 and 2.5 px on the bright side minus those on the
+/// dark side (nearest pixels, clamped into the frame), averaged with the two neighbouring
+/// stations (≈ 6 px of the line), against `min_step`·255. 4 pixel reads per station, at
+/// most 256 per call.
+pub fn step_evidence(img: ImageView<'_, u8>, line: &Line, min_step: f32) -> (u64, usize) {
+    let len = line.length();
+    if !len.is_finite() || len < 2.0 {
+        return (0, 0);
+    }
+    let n = ((len * 0.5) as usize).clamp(1, STATIONS);
+    let (dx, dy) = ((line.x2 - line.x1) / len, (line.y2 - line.y1) / len);
+    // bright-side normal (crate::geometry): n = (−dy, dx)
+    let (nx, ny) = (-dy, dx);
+    let sp = len / n as f32;
+    let px = |x: f32, y: f32| -> i32 {
+        // nearest pixel; coordinates far outside clamp to the border
+        let xi = math::floor(x + 0.5);
+        let yi = math::floor(y + 0.5);
+        let xi = if xi.is_finite() {
+            math::clamp(xi, -1.0, 1.0e6) as isize
+        } else {
+            0
+        };
+        let yi = if yi.is_finite() {
+            math::clamp(yi, -1.0, 1.0e6) as isize
+        } else {
+            0
+        };
+        i32::from(img.get_clamped(xi, yi))
+    };
+    let (wf, hf) = (img.width() as f32, img.height() as f32);
+    // (d, inside): d = Σ over the two depths of bright − dark; a station whose taps would
+    // leave the frame sees no edge (a clamped border would fake one)
+    let station = |i: usize| -> (i32, bool) {
+        let u = (i as f32 + 0.5) * sp;
+        let (cx, cy) = (line.x1 + u * dx, line.y1 + u * dy);
+        let inside = (2.5..=wf - 3.5).contains(&cx) && (2.5..=hf - 3.5).contains(&cy);
+        if !inside {
+            return (0, false);
+        }
+        let mut d = 0;
+        for v in [1.5f32, 2.5] {
+            d += px(cx + v * nx, cy + v * ny) - px(cx - v * nx, cy - v * ny);
+        }
+        (d, true)
+    };
+    // d/2 ≥ min_step·255
+    let need = min_step * 255.0 * 2.0;
+    let mut mask = 0u64;
+    for i in 0..n {
+        let (d, inside) = station(i);
+        if inside && d as f32 >= need {
+            mask |= 1u64 << i;
+        }
+    }
+    (mask, n)
 }
 
 /// The Gabor filters of [`crate::gabor`] on one frame.
@@ -455,6 +574,9 @@ impl EdgeScorer for GaborScorer<'_> {
     }
     fn support_given(&self, line: &Line, strength: f32) -> f32 {
         gabor::modified_strength_axis_given(self.img, line, &self.params, strength)
+    }
+    fn evidence(&self, line: &Line, min_step: f32) -> (u64, usize) {
+        step_evidence(self.img, line, min_step)
     }
 }
 
@@ -581,6 +703,107 @@ fn score(strength: f32, line: &Line) -> f32 {
 
 fn usable(d: &Detection) -> bool {
     d.line.is_finite() && d.strength.is_finite() && d.strength > 0.0 && d.line.length() > 0.0
+}
+
+/// The supported run of an evidence mask of `n` stations (unsupported stretches of at
+/// most `gap` stations bridged) that overlaps the stations [`pa`, `pb`] most, as an
+/// inclusive station range; ties go to the longer, then the first. At most
+/// [`STATIONS`] stations: bounded work.
+fn supported_run(mask: u64, n: usize, gap: usize, pa: usize, pb: usize) -> Option<(usize, usize)> {
+    let key = |r: (usize, usize)| {
+        let lo = r.0.max(pa);
+        let hi = r.1.min(pb);
+        (if hi >= lo { hi - lo + 1 } else { 0 }, r.1 - r.0 + 1)
+    };
+    let mut best: Option<(usize, usize)> = None;
+    let mut offer = |r: (usize, usize)| {
+        if best.is_none_or(|b| key(r) > key(b)) {
+            best = Some(r);
+        }
+    };
+    let mut run: Option<(usize, usize)> = None;
+    for i in 0..n.min(STATIONS) {
+        if mask >> i & 1 == 0 {
+            continue;
+        }
+        run = match run {
+            Some((a, last)) if i - last - 1 <= gap => Some((a, i)),
+            Some(r) => {
+                offer(r);
+                Some((i, i))
+            }
+            None => Some((i, i)),
+        };
+    }
+    if let Some(r) = run {
+        offer(r);
+    }
+    best
+}
+
+/// Fits a visible tracker's mean line, and its particles, to the stretch of the edge the
+/// image supports ([`EdgeScorer::evidence`] along the line extended by `trim_extend` px at
+/// both ends): unsupported stretches of at most `trim_gap` px are bridged; the supported
+/// run that overlaps the mean most is kept — an end beyond it by more than `trim_gap` is
+/// cut back to it (an occluder, the edge's end), an end short of it by more than one
+/// station grows to it (at most `trim_extend` px per frame, so fragments of one edge
+/// grow until they meet and merge). A piece of the edge beyond an occluder is left to
+/// its own detection, which no longer matches this tracker. Nothing changes when no run
+/// is `min_length` long (the survival test decides about such a tracker). At most
+/// [`STATIONS`] stations: bounded work.
+fn trim<S: EdgeScorer>(t: &mut Tracker, scorer: &S, p: &TrackParams, cfg: &FilterConfig) {
+    if p.trim_contrast <= 0.0 || !t.visible {
+        return;
+    }
+    let line = t.line;
+    let len = line.length();
+    if !len.is_finite() || len <= 0.0 {
+        return;
+    }
+    let dir = ((line.x2 - line.x1) / len, (line.y2 - line.y1) / len);
+    let ext = if p.trim_extend > 0.0 {
+        p.trim_extend
+    } else {
+        0.0
+    };
+    let total = len + 2.0 * ext;
+    // u measured from the extended line's start: the mean spans [ext, ext + len]
+    let (ox, oy) = (line.x1 - ext * dir.0, line.y1 - ext * dir.1);
+    let at = |u0: f32, u1: f32| {
+        Line::new(
+            ox + u0 * dir.0,
+            oy + u0 * dir.1,
+            ox + u1 * dir.0,
+            oy + u1 * dir.1,
+        )
+    };
+    let (mask, n) = scorer.evidence(&at(0.0, total), p.trim_contrast);
+    if n == 0 {
+        return;
+    }
+    let sp = total / n as f32;
+    let gap = (p.trim_gap / sp) as usize;
+    // saturating casts (NaN → 0), clamped to the last station
+    let pa = ((ext / sp) as usize).min(n - 1);
+    let pb = (((ext + len) / sp) as usize).min(n - 1);
+    let Some((a, b)) = supported_run(mask, n, gap, pa, pb) else {
+        return;
+    };
+    let min_st = p.min_length / sp;
+    if ((b - a + 1) as f32) < min_st {
+        return;
+    }
+    let (u0, u1) = (a as f32 * sp, (b + 1) as f32 * sp);
+    // > 0: cut, < 0: grow (by whole stations beyond the first, so the ends do not jitter)
+    let end = |d: f32| if d > p.trim_gap || d < -sp { d } else { 0.0 };
+    let lo = end(u0 - ext);
+    let hi = end(ext + len - u1);
+    if lo != 0.0 || hi != 0.0 {
+        t.filter.trim(lo, hi, dir, cfg);
+        t.line = at(ext + lo, ext + len - hi);
+        let g = scorer.strength(&t.line);
+        t.strength = if g.is_finite() { g } else { 0.0 };
+    }
 }
 
 /// The pool of trackers.
@@ -732,7 +955,7 @@ impl TrackPool {
             }
         }
 
-        // 2–3. track and judge every existing tracker
+        // 2–3. track and judge every existing tracker, fit it to its supported stretch
         for ((slot, bd), pr) in self.slots.iter_mut().zip(best_det.iter()).zip(pred.iter()) {
             let Some(t) = slot else { continue };
             t.filter.apply_motion(&map, &cfg);
@@ -745,7 +968,7 @@ impl TrackPool {
             let est = t.filter.step(det.as_ref(), &cfg, |l| scorer.likelihood(l));
             t.age = t.age.saturating_add(1);
             match t.judge(&est.mean, pr, scorer, params, (wf, hf)) {
-                Fate::Lives => {}
+                Fate::Lives => trim(t, scorer, params, &cfg),
                 Fate::Weak => {
                     c.removed += 1;
                     *slot = None;
@@ -1403,6 +1626,150 @@ mod tests {
         // the formula in memory_budget.md; the same on 32- and 64-bit targets
         assert_eq!(core::mem::size_of::<Option<Tracker>>(), 540);
         assert_eq!(core::mem::size_of::<TrackPool>(), M_MAX * 540 + 4);
+    }
+
+    /// A bright bar (rows 90..110, x 20..320, 140 on 100), with `occluder` a vertical
+    /// band of x (120) painted over it; the pool runs 40 still frames with `dets(frame)`
+    /// as the detections and returns the reported tracks on the bar's top edge (y 89.5,
+    /// bright side below: p1 → p2 walks +x) of the last frame.
+    fn top_edge_tracks(
+        p: &TrackParams,
+        occluder: core::ops::Range<usize>,
+        dets: impl Fn(usize) -> heapless::Vec<Detection, 4>,
+    ) -> heapless::Vec<Track, M_MAX> {
+        const W: usize = 340;
+        const H: usize = 185;
+        let mut px = [100u8; W * H];
+        for y in 0..H {
+            for x in 0..W {
+                let bar = (90..110).contains(&y) && (20..320).contains(&x);
+                px[y * W + x] = if occluder.contains(&x) {
+                    120
+                } else if bar {
+                    140
+                } else {
+                    100
+                };
+            }
+        }
+        let img = ImageView::new(&px, W, H).unwrap();
+        let scorer = GaborScorer {
+            img,
+            params: GaborParams::DEFAULT,
+        };
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        for f in 0..40 {
+            pool.step(&scorer, &still(), &dets(f), p, 3, &mut out);
+        }
+        out.iter()
+            .filter(|t| math::abs(0.5 * (t.line.y1 + t.line.y2) - 89.5) < 2.0)
+            .copied()
+            .collect()
+    }
+
+    fn top(x1: f32, x2: f32) -> Detection {
+        det(Line::new(x1, 89.5, x2, 89.5), 40.0 / 255.0)
+    }
+
+    fn extent(t: &Track) -> (f32, f32) {
+        (t.line.x1.min(t.line.x2), t.line.x1.max(t.line.x2))
+    }
+
+    #[test]
+    fn a_track_is_cut_at_an_occluder_so_each_visible_piece_gets_its_own() {
+        // 10 frames the detector bridges the 15 px occluder with one line, then it sees
+        // the two pieces
+        let dets = |f: usize| {
+            let mut v = heapless::Vec::new();
+            if f < 10 {
+                v.push(top(20.0, 320.0)).unwrap();
+            } else {
+                v.push(top(20.0, 150.0)).unwrap();
+                v.push(top(165.0, 320.0)).unwrap();
+            }
+            v
+        };
+        let spans = |t: &Track| extent(t).0 < 140.0 && extent(t).1 > 175.0;
+        // without edge evidence the track stays across the occluder and takes both pieces
+        let off = TrackParams {
+            trim_contrast: 0.0,
+            ..TrackParams::DEFAULT
+        };
+        let tracks = top_edge_tracks(&off, 150..165, dets);
+        assert!(tracks.iter().any(spans), "{tracks:?}");
+        // with it: cut at the occluder, one track per piece
+        let tracks = top_edge_tracks(&TrackParams::DEFAULT, 150..165, dets);
+        assert!(!tracks.iter().any(spans), "{tracks:?}");
+        let on = |a: f32, b: f32| {
+            tracks.iter().any(|t| {
+                let (lo, hi) = extent(t);
+                lo > a && hi < b && hi - lo > 90.0
+            })
+        };
+        assert!(on(10.0, 156.0) && on(159.0, 330.0), "{tracks:?}");
+    }
+
+    #[test]
+    fn fragments_of_one_edge_grow_along_it_and_merge_into_one_track() {
+        // the detector sees two fragments once
+        let dets = |f: usize| {
+            let mut v = heapless::Vec::new();
+            if f == 0 {
+                v.push(top(40.0, 110.0)).unwrap();
+                v.push(top(210.0, 290.0)).unwrap();
+            }
+            v
+        };
+        let off = TrackParams {
+            trim_contrast: 0.0,
+            ..TrackParams::DEFAULT
+        };
+        let tracks = top_edge_tracks(&off, 0..0, dets);
+        assert_eq!(tracks.len(), 2, "{tracks:?}");
+        let tracks = top_edge_tracks(&TrackParams::DEFAULT, 0..0, dets);
+        assert_eq!(tracks.len(), 1, "{tracks:?}");
+        let (lo, hi) = extent(&tracks[0]);
+        assert!(lo < 26.0 && hi > 314.0, "{tracks:?}");
+        // growth stops where the edge does
+        assert!(lo > 14.0 && hi < 326.0, "{tracks:?}");
+    }
+
+    #[test]
+    fn supported_run_bridges_short_holes_and_prefers_the_overlapping_piece() {
+        // stations 0..10 and 30..60 set, a hole of 2 at 4..6
+        let mut m = 0u64;
+        for i in (0..4).chain(6..10).chain(30..60) {
+            m |= 1 << i;
+        }
+        assert_eq!(supported_run(m, 64, 2, 0, 63), Some((30, 59)));
+        assert_eq!(supported_run(m, 64, 2, 0, 12), Some((0, 9)));
+        assert_eq!(supported_run(m, 64, 1, 0, 8), Some((0, 3)));
+        assert_eq!(supported_run(m, 64, 1, 5, 8), Some((6, 9)));
+        assert_eq!(supported_run(m, 40, 30, 0, 5), Some((0, 39)));
+        assert_eq!(supported_run(0, 64, 2, 0, 63), None);
+    }
+
+    #[test]
+    fn evidence_sees_the_step_on_the_bright_side_and_nothing_outside_the_frame() {
+        let (w, h) = (100usize, 60usize);
+        let px: heapless::Vec<u8, 6000> = (0..w * h)
+            .map(|i| if i / w >= 30 && i % w < 50 { 130 } else { 100 })
+            .collect();
+        let img = ImageView::new(&px, w, h).unwrap();
+        // bright below walking +x: x 10..50 supported (30 levels ≥ 0.1·255), beyond not
+        let (m, n) = step_evidence(img, &Line::new(10.0, 29.5, 90.0, 29.5), 0.1);
+        assert_eq!(n, 40);
+        assert_eq!(m, (1u64 << 20) - 1);
+        // the other direction has the bright side above: nothing
+        assert_eq!(
+            step_evidence(img, &Line::new(90.0, 29.5, 10.0, 29.5), 0.1).0,
+            0
+        );
+        // off the frame's edge no station is supported
+        // (stations at x = −39, −37, … 39: those from x = 3 on are inside)
+        let (m, n) = step_evidence(img, &Line::new(-40.0, 29.5, 40.0, 29.5), 0.1);
+        assert_eq!((m, n), (((1u64 << 19) - 1) << 21, 40), "{m:b}");
     }
 
     #[test]
