@@ -772,7 +772,7 @@ pub const TABLE_4_1: [(&str, &str, &[f64]); 3] = [
 pub const LENGTH_SWEEP: (&str, &str, &[f64]) = (
     "length",
     "detect.min_length",
-    &[6.0, 10.0, 14.0, 20.0, 30.0, 40.0],
+    &[2.0, 3.0, 4.0, 6.0, 10.0, 14.0, 20.0, 30.0, 40.0],
 );
 
 struct Synthesised {
