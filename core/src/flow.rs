@@ -1233,6 +1233,26 @@ mod tests {
         (a, b)
     }
 
+    /// The textured pair under `truth` with level 0 smoothed (σ = 1, saturation 200) into
+    /// the scratch words' planes: the set-up of the passes' naive-reference tests.
+    fn smoothed_texture_pair(truth: &Affine) -> TestBuf<u32> {
+        let (a, b) = pair(texture, truth);
+        let (mut words, mut bytes) = scratch();
+        let (planes, ring) = words.split_at_mut(pyramid::Layout::new(W, H).ring);
+        pyramid::smooth_level0(
+            &a,
+            &b,
+            W,
+            H,
+            &pyramid::Kernel::gaussian(1.0),
+            Some(200),
+            &mut planes[..W * H],
+            ring,
+            &mut bytes,
+        );
+        words
+    }
+
     fn v(p: &[u8]) -> ImageView<'_, u8> {
         ImageView::new(p, W, H).unwrap()
     }
@@ -1565,21 +1585,8 @@ mod tests {
     #[test]
     fn pass_matches_naive_reference_with_and_without_warp() {
         let truth = rotation_zoom(2.0, 0.02, 3.0, -2.0);
-        let (a, b) = pair(texture, &truth);
-        let layout = pyramid::Layout::new(W, H);
-        let (mut words, mut bytes) = scratch();
-        let (planes, ring) = words.split_at_mut(layout.ring);
-        pyramid::smooth_level0(
-            &a,
-            &b,
-            W,
-            H,
-            &pyramid::Kernel::gaussian(1.0),
-            Some(200),
-            &mut planes[..W * H],
-            ring,
-            &mut bytes,
-        );
+        let mut words = smoothed_texture_pair(&truth);
+        let (planes, ring) = words.split_at_mut(pyramid::Layout::new(W, H).ring);
         let fr = lk::Frame::of(W, H);
         let warp = truth.inverse().unwrap();
         for (warp, inv_c2) in [(None, 0.0), (Some(&warp), 0.0), (Some(&warp), 1.0 / 144.0)] {
@@ -1601,21 +1608,8 @@ mod tests {
     #[test]
     fn block_pass_matches_naive_reference_on_the_selected_pixels() {
         let truth = rotation_zoom(2.0, 0.02, 3.0, -2.0);
-        let (a, b) = pair(texture, &truth);
-        let layout = pyramid::Layout::new(W, H);
-        let (mut words, mut bytes) = scratch();
-        let (planes, ring) = words.split_at_mut(layout.ring);
-        pyramid::smooth_level0(
-            &a,
-            &b,
-            W,
-            H,
-            &pyramid::Kernel::gaussian(1.0),
-            Some(200),
-            &mut planes[..W * H],
-            ring,
-            &mut bytes,
-        );
+        let mut words = smoothed_texture_pair(&truth);
+        let (planes, ring) = words.split_at_mut(pyramid::Layout::new(W, H).ring);
         let fr = lk::Frame::of(W, H);
         let warp = truth.inverse().unwrap();
         let span = select::span(W);
