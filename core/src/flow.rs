@@ -100,6 +100,7 @@
 //! 15 multiply-adds per pixel in 4 SIMD lanes, see `lk`), plus a 6×6 solve and a fixed
 //! number of Jacobi sweeps. Measured figures and accuracy are in `docs/motion.md`.
 
+mod bytes;
 mod lk;
 mod pyramid;
 mod select;

@@ -882,8 +882,9 @@ mod tests {
                     let (es, ed) = (f32::from_bits(es), f32::from_bits(ed));
                     assert_eq!(gs.is_nan(), es.is_nan(), "{m:?} ({x},{y})");
                     if !es.is_nan() {
+                        // the same operations on the same values: equal to the bit
                         assert!(
-                            (gs - es).abs() < 1e-3 && (gd - ed).abs() < 1e-3,
+                            gs.to_bits() == es.to_bits() && gd.to_bits() == ed.to_bits(),
                             "{m:?} ({x},{y}): {gs} vs {es}"
                         );
                     }

@@ -19,6 +19,8 @@
 //! one: 1.9 M instructions on `tex_snow_rot5`, now 0.6 M). Each coarser level costs a
 //! quarter of the one before.
 
+use super::bytes;
+
 /// Most pyramid levels the scratch layout holds.
 pub const LEVELS_MAX: usize = 5;
 /// Largest Gaussian radius (σ ≤ 2 gives ⌈2σ⌉ ≤ 4; up to 6 allowed).
@@ -265,8 +267,8 @@ fn smooth_r<const R: usize>(
         for y in 0..h {
             let a = &prev[y * w..(y + 1) * w];
             let b = &cur[y * w..(y + 1) * w];
-            row_sat[2 * y] = (a.iter().fold(0u8, |m, &v| m.max(v)) >= s) as u8;
-            row_sat[2 * y + 1] = (b.iter().fold(0u8, |m, &v| m.max(v)) >= s) as u8;
+            row_sat[2 * y] = (bytes::max_of(a) >= s) as u8;
+            row_sat[2 * y + 1] = (bytes::max_of(b) >= s) as u8;
         }
     }
     let reach = r as isize + 1;
@@ -514,12 +516,8 @@ pub fn opened_level1(
                     let src = img(k);
                     let y0 = next_e.saturating_sub(r);
                     let y1 = (next_e + r).min(h - 1);
-                    t.copy_from_slice(&src[y0 * w..(y0 + 1) * w]);
-                    for yy in y0 + 1..=y1 {
-                        for (a, &b) in t.iter_mut().zip(&src[yy * w..(yy + 1) * w]) {
-                            *a = (*a).min(b);
-                        }
-                    }
+                    let row = |yy: usize| &src[yy * w..(yy + 1) * w];
+                    vertical_pick::<false>(t, y0, y1, row);
                     let slot = (k * ne + next_e % ne) * w;
                     hfilter::<false>(t, r, &mut e_ring[slot..slot + w], hbuf);
                 }
@@ -530,22 +528,12 @@ pub fn opened_level1(
                 let y0 = next_o.saturating_sub(r);
                 let y1 = (next_o + r).min(h - 1);
                 let slot = |yy: usize| (k * ne + yy % ne) * w;
-                t.copy_from_slice(&e_ring[slot(y0)..slot(y0) + w]);
-                for yy in y0 + 1..=y1 {
-                    for (a, &b) in t.iter_mut().zip(&e_ring[slot(yy)..slot(yy) + w]) {
-                        *a = (*a).max(b);
-                    }
-                }
+                vertical_pick::<true>(t, y0, y1, |yy| &e_ring[slot(yy)..slot(yy) + w]);
                 let o = (k * 5 + next_o % 5) * w;
                 hfilter::<true>(t, r, &mut o_ring[o..o + w], hbuf);
                 if let Some((plane, tau, reach)) = specks.as_mut() {
                     let raw = &img(k)[next_o * w..(next_o + 1) * w];
-                    let mut any = false;
-                    for ((m, &a), &b) in t.iter_mut().zip(raw).zip(&o_ring[o..o + w]) {
-                        *m = (a.saturating_sub(b) > *tau) as u8;
-                        any |= *m != 0;
-                    }
-                    if any {
+                    if bytes::tophat(t, raw, &o_ring[o..o + w], *tau) {
                         mark_specks(t, t2, w, h, next_o, *reach, k, plane, hbuf);
                     }
                 }
@@ -621,13 +609,8 @@ pub fn opened_level1(
         if let Some(sat) = saturation {
             for k in 0..2 {
                 // column maxima of the five rows, then the 5-wide window at even columns
-                t.copy_from_slice(rows[k][0]);
-                for rr in &rows[k][1..] {
-                    for (a, &b) in t.iter_mut().zip(rr.iter()) {
-                        *a = (*a).max(b);
-                    }
-                }
-                if t.iter().fold(0u8, |m, &v| m.max(v)) >= sat {
+                vertical_pick::<true>(t, 0, 4, |q| rows[k][q]);
+                if bytes::max_of(t) >= sat {
                     hfilter::<true>(t, 2, t2, hbuf);
                     for (o, &m) in out.iter_mut().zip(t2.iter().step_by(2)) {
                         *o |= (TAINT << (16 * k)) & 0u32.wrapping_sub((m >= sat) as u32);
@@ -708,7 +691,6 @@ fn hfilter<const MAX: bool>(src: &[u8], r: usize, dst: &mut [u8], buf: &mut [u8]
         hfilter_direct::<MAX>(src, r, dst);
         return;
     }
-    let pick = |a: u8, b: u8| if MAX { a.max(b) } else { a.min(b) };
     let (a, b) = buf.split_at_mut(len);
     let b = &mut b[..len];
     // the row at HFILTER_R.., HFILTER_R replicated border bytes either side (fixed
@@ -728,16 +710,32 @@ fn hfilter<const MAX: bool>(src: &[u8], r: usize, dst: &mut [u8], buf: &mut [u8]
     let (mut cur, mut nxt): (&mut [u8], &mut [u8]) = (&mut a[base..base + m], &mut b[..m]);
     let mut s = 1;
     while s < p2 {
-        for ((o, &u), &v) in nxt[..m - s].iter_mut().zip(&cur[..m - s]).zip(&cur[s..m]) {
-            *o = pick(u, v);
-        }
+        bytes::pick::<MAX>(&mut nxt[..m - s], &cur[..m - s], &cur[s..m]);
         core::mem::swap(&mut cur, &mut nxt);
         s *= 2;
     }
     // window [i, i + win) = [i, i + p2) ∪ [i + win − p2, i + win)
     let q = win - p2;
-    for ((o, &u), &v) in dst[..w].iter_mut().zip(&cur[..w]).zip(&cur[q..q + w]) {
-        *o = pick(u, v);
+    bytes::pick::<MAX>(&mut dst[..w], &cur[..w], &cur[q..q + w]);
+}
+
+/// `t` = the byte-wise max (`MAX`) or min of rows `y0..=y1` (`row(y)`, each at least
+/// `t.len()` long).
+#[inline(always)]
+fn vertical_pick<'a, const MAX: bool>(
+    t: &mut [u8],
+    y0: usize,
+    y1: usize,
+    row: impl Fn(usize) -> &'a [u8],
+) {
+    if y1 <= y0 {
+        t.copy_from_slice(&row(y0)[..t.len()]);
+        return;
+    }
+    // the first two rows straight into `t` (no copy pass), then one pass per row
+    bytes::pick::<MAX>(t, row(y0), row(y0 + 1));
+    for yy in y0 + 2..=y1 {
+        bytes::pick_assign::<MAX>(t, row(yy));
     }
 }
 
