@@ -9,6 +9,10 @@
 //! `thumbv7em-none-eabihf`) the functions take four bytes per word instead, with the
 //! extension's `usub8` (per-byte compare, into the APSR.GE flags), `sel` (per-byte
 //! pick by those flags) and `uqsub8` (per-byte saturating difference).
+//!
+//! Cost: on the Cortex-M7 this took the motion stage from 44.5 M to 30.4 M instructions
+//! per 340x185 frame, outputs unchanged; on x86 the loops are the same as before
+//! (`docs/motion.md`, session 7).
 
 /// `u[i] max v[i]` (`MAX`) or `min` per byte of four packed bytes.
 #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
@@ -22,8 +26,10 @@ fn pick4<const MAX: bool>(u: u32, v: u32) -> u32 {
     // claim `preserves_flags`, so the compiler assumes the flags clobbered); `sel`
     // overwrites `r` byte by byte from `u` or `v` by GE. No memory is read or written
     // (`nomem`), no stack is used (`nostack`), and the result depends only on the inputs
-    // (`pure`). ARMv7E-M has both instructions (the DSP extension); the build fails,
-    // rather than the program, on an Arm core without them.
+    // (`pure`). ARMv7E-M has both instructions (the DSP extension). Stable Rust cannot
+    // `cfg` on Arm's target features, so the gate is the architecture and ABI; an
+    // `eabihf` core without DSP should make the assembler reject the block at build
+    // time (not tried: only `thumbv7em-none-eabihf` is built).
     unsafe {
         if MAX {
             core::arch::asm!(

@@ -133,8 +133,9 @@ const CHUNK: usize = 16;
 ///
 /// Arithmetic: the vertical pass sums u8 × taps (Σ = 256) exactly in u16, folding the
 /// symmetric taps ((a + b)·t); it is halved with rounding to 8.7 fixed point; the
-/// horizontal pass sums the high halves of (folded) u16 × (tap · 256), i.e. ⌊v·t/256⌋
-/// per tap, which truncates by less than r + 1 units of 1/128 gray level in all (a
+/// horizontal pass sums the high halves of folded u16 × (tap · 256), i.e.
+/// ⌊(v₋ₖ + vₖ)·t/256⌋ per symmetric tap pair (the sum of two halved values fits u16),
+/// which truncates by less than r + 1 units of 1/128 gray level in all (a
 /// uniform bias under 0.05 gray levels that the differences Gt and the derivatives do
 /// not see). The tests' `naive_smooth` is the exact reference.
 #[allow(clippy::too_many_arguments)]
@@ -338,8 +339,8 @@ fn horizontal<const R: usize>(
         for i in 0..n {
             let (mut a, mut b) = (mulhi(vp[i + R], ht[0]), mulhi(vc[i + R], ht[0]));
             for k in 1..=R {
-                a += mulhi(vp[i + R - k], ht[k]) + mulhi(vp[i + R + k], ht[k]);
-                b += mulhi(vc[i + R - k], ht[k]) + mulhi(vc[i + R + k], ht[k]);
+                a += mulhi(vp[i + R - k] + vp[i + R + k], ht[k]);
+                b += mulhi(vc[i + R - k] + vc[i + R + k], ht[k]);
             }
             out[i] = a as u32 | (b as u32) << 16;
         }
@@ -367,17 +368,12 @@ fn horizontal<const R: usize>(
                 return;
             };
             let t = ht[k];
+            // folded: ⌊(l + r)·t/256⌋ (l + r ≤ 2·32640 fits u16), one product per pair
             for i in 0..CHUNK {
-                a[i] = a[i].wrapping_add(mulhi(pl[i], t));
+                a[i] = a[i].wrapping_add(mulhi(pl[i] + pr[i], t));
             }
             for i in 0..CHUNK {
-                a[i] = a[i].wrapping_add(mulhi(pr[i], t));
-            }
-            for i in 0..CHUNK {
-                b[i] = b[i].wrapping_add(mulhi(cl[i], t));
-            }
-            for i in 0..CHUNK {
-                b[i] = b[i].wrapping_add(mulhi(cr[i], t));
+                b[i] = b[i].wrapping_add(mulhi(cl[i] + cr[i], t));
             }
         }
         let Some(o) = arr_mut(out, s) else { return };
