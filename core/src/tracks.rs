@@ -47,6 +47,15 @@
 //!    its id, and marine snow (short, and never confirmed) can only displace unconfirmed,
 //!    coasting or stale trackers weaker than itself. Replaceable trackers are ranked by
 //!    score, then the younger (higher id) first, so the choice does not depend on slots.
+//!
+//!    **Pieces beyond an occluder** (4b). Each confirmed tracker that passed looks along its
+//!    line beyond both ends (`stub_beyond`, `stub_reach` px): a supported run at least
+//!    `stub_length` long, beyond a stretch with no step that a visible track crosses (the
+//!    occluder's edge), ending inside the probe (a short piece between two occluders or
+//!    an occluder and the border, which the detector does not report), starts a *short*
+//!    tracker in a free slot unless a tracker already covers it. A short tracker's lines
+//!    may be as short as `stub_length`; a frame whose fit finds no run that long fails
+//!    it; it is reported once confirmed. `stub_length` = 0 turns this off.
 //! 5. **Merge.** Trackers are visited strongest first and each removes every weaker
 //!    tracker whose mean is within `merge_threshold` of its own (thesis: "only the
 //!    particle filter with the strongest mean edge strength is retained"). "Stronger"
@@ -164,6 +173,13 @@ pub struct TrackParams {
     /// How far (px) beyond its ends a track's line is checked for edge evidence, and
     /// grown per frame where the image supports it (0: trim only).
     pub trim_extend: f32,
+    /// Shortest supported run (px) beyond an occluder that starts a tracker of its own
+    /// on a confirmed track's line, and the shortest line such a tracker may describe
+    /// (0: no such trackers).
+    pub stub_length: f32,
+    /// How far (px) beyond a confirmed track's ends the image is searched for such a
+    /// run (the occluder's width plus the run).
+    pub stub_reach: f32,
 }
 
 impl TrackParams {
@@ -193,6 +209,8 @@ impl TrackParams {
         trim_contrast: 0.015,
         trim_gap: 3.0,
         trim_extend: 10.0,
+        stub_length: 10.0,
+        stub_reach: 40.0,
     };
 
     fn filter_config(&self, width: usize, height: usize) -> FilterConfig {
@@ -340,6 +358,21 @@ impl Tunable for TrackParams {
             1000.0,
             false,
         ),
+        field(
+            "stub_length",
+            "shortest supported run (px) beyond an occluder on a confirmed track's line that starts a tracker of its own, and the shortest line such a tracker describes (0 = off)",
+            0.0,
+            1000.0,
+            false,
+        ),
+        field(
+            "stub_reach",
+            "how far (px) beyond a confirmed track's ends such a run is searched for",
+            0.0,
+            1000.0,
+            false,
+        ),
+
     ];
 
     fn get(&self, name: &str) -> Option<f64> {
@@ -367,6 +400,8 @@ impl Tunable for TrackParams {
             "trim_contrast" => self.trim_contrast as f64,
             "trim_gap" => self.trim_gap as f64,
             "trim_extend" => self.trim_extend as f64,
+            "stub_length" => self.stub_length as f64,
+            "stub_reach" => self.stub_reach as f64,
             _ => return None,
         })
     }
@@ -397,6 +432,8 @@ impl Tunable for TrackParams {
             "trim_contrast" => self.trim_contrast = v,
             "trim_gap" => self.trim_gap = v,
             "trim_extend" => self.trim_extend = v,
+            "stub_length" => self.stub_length = v,
+            "stub_reach" => self.stub_reach = v,
             _ => {}
         }
     }
@@ -593,6 +630,9 @@ struct Tracker {
     /// Frames since a detection last matched (0: matched this frame).
     since_match: u16,
     visible: bool,
+    /// Started on a run beyond an occluder (`stub_beyond`): its lines may be as short
+    /// as `stub_length` instead of `min_length`.
+    short: bool,
 }
 
 /// Why a tracker died on this frame.
@@ -751,14 +791,15 @@ fn supported_run(mask: u64, n: usize, gap: usize, pa: usize, pb: usize) -> Optio
 /// its own detection, which no longer matches this tracker. Nothing changes when no run
 /// is `min_length` long (the survival test decides about such a tracker). At most
 /// [`STATIONS`] stations: bounded work.
-fn trim<S: EdgeScorer>(t: &mut Tracker, scorer: &S, p: &TrackParams, cfg: &FilterConfig) {
+fn trim<S: EdgeScorer>(t: &mut Tracker, scorer: &S, p: &TrackParams, cfg: &FilterConfig) -> bool {
+    let min_length = 2.0 * cfg.min_half_len;
     if p.trim_contrast <= 0.0 || !t.visible {
-        return;
+        return true;
     }
     let line = t.line;
     let len = line.length();
     if !len.is_finite() || len <= 0.0 {
-        return;
+        return true;
     }
     let dir = ((line.x2 - line.x1) / len, (line.y2 - line.y1) / len);
     let ext = if p.trim_extend > 0.0 {
@@ -779,7 +820,7 @@ fn trim<S: EdgeScorer>(t: &mut Tracker, scorer: &S, p: &TrackParams, cfg: &Filte
     };
     let (mask, n) = scorer.evidence(&at(0.0, total), p.trim_contrast);
     if n == 0 {
-        return;
+        return true;
     }
     let sp = total / n as f32;
     let gap = (p.trim_gap / sp) as usize;
@@ -787,11 +828,11 @@ fn trim<S: EdgeScorer>(t: &mut Tracker, scorer: &S, p: &TrackParams, cfg: &Filte
     let pa = ((ext / sp) as usize).min(n - 1);
     let pb = (((ext + len) / sp) as usize).min(n - 1);
     let Some((a, b)) = supported_run(mask, n, gap, pa, pb) else {
-        return;
+        return false;
     };
-    let min_st = p.min_length / sp;
+    let min_st = min_length / sp;
     if ((b - a + 1) as f32) < min_st {
-        return;
+        return false;
     }
     let (u0, u1) = (a as f32 * sp, (b + 1) as f32 * sp);
     // > 0: cut, < 0: grow (by whole stations beyond the first, so the ends do not jitter)
@@ -804,6 +845,148 @@ fn trim<S: EdgeScorer>(t: &mut Tracker, scorer: &S, p: &TrackParams, cfg: &Filte
         let g = scorer.strength(&t.line);
         t.strength = if g.is_finite() { g } else { 0.0 };
     }
+    true
+}
+
+/// Where a confirmed track's edge shows again beyond an occluder, past one of its ends
+/// (`forward`: past p2, else past p1), as a line of the same orientation (so the same
+/// bright side): [`EdgeScorer::evidence`] along the line's continuation for `stub_reach`
+/// px, each station needing a step of `trim_contrast` and half the track's own strength
+/// G ([`STUB_STEP`]); the first supported run (holes of at most `trim_gap` bridged) that
+/// - lies beyond an unsupported stretch at least [`STUB_GAP`] wide whose Gabor strength
+///   is below [`STUB_GAP_STEP`]·`trim_contrast` (an occluder leaves no step; a weak
+///   stretch of the same edge keeps part of it, and is not a gap between two pieces),
+/// - is at least `stub_length` long,
+/// - ends inside the probe (a piece between two occluders, or an occluder and the frame
+///   border, whose stations see nothing): a run reaching the probe's far end is a long
+///   piece, which the detector sees, and may be the same edge beyond a weak stretch.
+///
+/// A run that starts at the end itself is the track's own continuation (its fit grows
+/// into it) and is passed over. At most [`STATIONS`] stations and one Gabor strength
+/// per candidate run: bounded work.
+fn stub_beyond<S: EdgeScorer, C: Fn(&Line) -> bool>(
+    line: &Line,
+    strength: f32,
+    scorer: &S,
+    p: &TrackParams,
+    forward: bool,
+    crossed: C,
+) -> Option<Line> {
+    let len = line.length();
+    let reach = p.stub_reach;
+    if !(len.is_finite() && len > 0.0 && reach >= p.stub_length && p.stub_length > 0.0) {
+        return None;
+    }
+    let dir = ((line.x2 - line.x1) / len, (line.y2 - line.y1) / len);
+    // the probe runs in the line's direction (same bright side); u from its start
+    let (ox, oy) = if forward {
+        (line.x2, line.y2)
+    } else {
+        (line.x1 - reach * dir.0, line.y1 - reach * dir.1)
+    };
+    let at = |u0: f32, u1: f32| {
+        Line::new(
+            ox + u0 * dir.0,
+            oy + u0 * dir.1,
+            ox + u1 * dir.0,
+            oy + u1 * dir.1,
+        )
+    };
+    let need = p.trim_contrast.max(STUB_STEP * strength);
+    let (mask, n) = scorer.evidence(&at(0.0, reach), need);
+    let n = n.min(STATIONS);
+    if n == 0 {
+        return None;
+    }
+    let sp = reach / n as f32;
+    let gap = (p.trim_gap / sp) as usize;
+    // k counts stations outward from the track's end
+    let seen = |k: usize| {
+        let i = if forward { k } else { n - 1 - k };
+        mask >> i & 1 == 1
+    };
+    let mut k = 0;
+    let mut first = true;
+    while k < n {
+        // the next run, holes of at most `gap` stations bridged
+        let k0 = (k..n).find(|&j| seen(j))?;
+        let mut k1 = k0;
+        let mut j = k0 + 1;
+        while j < n && j - k1 - 1 <= gap {
+            if seen(j) {
+                k1 = j;
+            }
+            j += 1;
+        }
+        let beyond = !first || k0 > gap;
+        first = false;
+        let wide = (k0 - k) as f32 * sp >= STUB_GAP;
+        let bounded = k1 + 1 < n;
+        if beyond && wide && bounded && ((k1 - k0 + 1) as f32) * sp >= p.stub_length {
+            let gap_line = if forward {
+                at(k as f32 * sp, k0 as f32 * sp)
+            } else {
+                at(reach - k0 as f32 * sp, reach - k as f32 * sp)
+            };
+            // (a NaN strength counts as a step)
+            let quiet = scorer.strength(&gap_line) < STUB_GAP_STEP * p.trim_contrast;
+            if !quiet || !crossed(&gap_line) {
+                k = k1 + 1;
+                continue;
+            }
+            let (u0, u1) = (k0 as f32 * sp, (k1 + 1) as f32 * sp);
+            return Some(if forward {
+                at(u0, u1)
+            } else {
+                at(reach - u1, reach - u0)
+            });
+        }
+        k = k1 + 1;
+    }
+    None
+}
+
+/// Step a station of a run beyond an occluder needs, as a fraction of the track's own
+/// strength G (the same edge shows the same contrast there; snow and the clutter of a
+/// crossing seldom do over `stub_length`).
+const STUB_STEP: f32 = 0.5;
+/// Largest Gabor strength of the stretch between the track's end and such a run, as a
+/// fraction of `trim_contrast`: an occluder leaves no step, a weak stretch of the same
+/// visible edge keeps part of it.
+const STUB_GAP_STEP: f32 = 0.3;
+/// Narrowest occluder (px) between a track and a run beyond it (the synthetic truth's
+/// occluded gaps are at least 6 px).
+const STUB_GAP: f32 = 6.0;
+
+/// How far (px) beyond the ends of the stretch between a track and a run beyond it a
+/// crossing track may cross it (an occluder's edge lies at the stretch's end).
+const CROSS_SLACK: f32 = 2.0;
+/// sin of the smallest angle between an occluder's edge and the track it occludes (20°).
+const CROSS_ANGLE_SIN: f32 = 0.342;
+
+/// True when segment `a` crosses segment `b` extended by `slack` px at both ends, at an
+/// angle of at least 20° ([`CROSS_ANGLE_SIN`]; a collinear neighbour is no occluder).
+fn crosses(a: &Line, b: &Line, slack: f32) -> bool {
+    let (la, lb) = (a.length(), b.length());
+    if !(la > 0.0 && la.is_finite() && lb > 0.0 && lb.is_finite()) {
+        return false;
+    }
+    let (ux, uy) = ((b.x2 - b.x1) / lb, (b.y2 - b.y1) / lb);
+    let sin = math::abs(ux * (a.y2 - a.y1) - uy * (a.x2 - a.x1)) / la;
+    let steep = sin >= CROSS_ANGLE_SIN;
+    if !steep {
+        return false;
+    }
+    let (bx1, by1) = (b.x1 - slack * ux, b.y1 - slack * uy);
+    let (bx2, by2) = (b.x2 + slack * ux, b.y2 + slack * uy);
+    let side = |px: f32, py: f32, qx: f32, qy: f32, rx: f32, ry: f32| {
+        (qx - px) * (ry - py) - (qy - py) * (rx - px)
+    };
+    let d1 = side(bx1, by1, bx2, by2, a.x1, a.y1);
+    let d2 = side(bx1, by1, bx2, by2, a.x2, a.y2);
+    let d3 = side(a.x1, a.y1, a.x2, a.y2, bx1, by1);
+    let d4 = side(a.x1, a.y1, a.x2, a.y2, bx2, by2);
+    d1 * d2 < 0.0 && d3 * d4 < 0.0
 }
 
 /// The pool of trackers.
@@ -914,6 +1097,11 @@ impl TrackPool {
         let (w, h) = scorer.size();
         let (wf, hf) = (w as f32, h as f32);
         let cfg = params.filter_config(w, h);
+        // trackers started beyond an occluder may describe lines down to `stub_length`
+        let cfg_short = FilterConfig {
+            min_half_len: cfg.min_half_len.min(0.5 * params.stub_length),
+            ..cfg
+        };
         let map = if motion.map.is_finite() {
             motion.map
         } else {
@@ -958,17 +1146,31 @@ impl TrackPool {
         // 2–3. track and judge every existing tracker, fit it to its supported stretch
         for ((slot, bd), pr) in self.slots.iter_mut().zip(best_det.iter()).zip(pred.iter()) {
             let Some(t) = slot else { continue };
-            t.filter.apply_motion(&map, &cfg);
+            let cfg = if t.short { &cfg_short } else { &cfg };
+            t.filter.apply_motion(&map, cfg);
             let det = bd.and_then(|(_, di)| dets.get(di)).map(|d| d.line.params());
             t.since_match = if det.is_some() {
                 0
             } else {
                 t.since_match.saturating_add(1)
             };
-            let est = t.filter.step(det.as_ref(), &cfg, |l| scorer.likelihood(l));
+            let est = t.filter.step(det.as_ref(), cfg, |l| scorer.likelihood(l));
             t.age = t.age.saturating_add(1);
+            let missed = t.missed;
             match t.judge(&est.mean, pr, scorer, params, (wf, hf)) {
-                Fate::Lives => trim(t, scorer, params, &cfg),
+                Fate::Lives => {
+                    // a tracker started beyond an occluder lives on its run alone
+                    if !trim(t, scorer, params, cfg) && t.short {
+                        // the frame counts as failed after all
+                        t.visible = false;
+                        t.hits = t.hits.saturating_sub(1);
+                        t.missed = missed.saturating_add(1);
+                        if !(t.hits >= params.confirm && t.missed <= params.patience) {
+                            c.removed += 1;
+                            *slot = None;
+                        }
+                    }
+                }
                 Fate::Weak => {
                     c.removed += 1;
                     *slot = None;
@@ -1023,6 +1225,7 @@ impl TrackPool {
                 strength: d.strength,
                 since_match: 0,
                 visible: false,
+                short: false,
             };
             match t.judge(&est.mean, &d.line, scorer, params, (wf, hf)) {
                 Fate::Lives => {
@@ -1044,6 +1247,81 @@ impl TrackPool {
                 Fate::Exited => {
                     c.spawned += 1;
                     c.exited += 1;
+                }
+            }
+        }
+
+        // 4b. where a confirmed track's edge shows again beyond an occluder, start a
+        // tracker on that run (trackers by id, so the result does not depend on slots)
+        if params.stub_length > 0.0 && params.trim_contrast > 0.0 {
+            let mut order: heapless::Vec<(u32, usize), M_MAX> = heapless::Vec::new();
+            for (slot, t) in self.slots.iter().enumerate() {
+                if let Some(t) = t {
+                    if t.visible && t.age > 0 && t.hits >= params.confirm {
+                        let _ = order.push((t.id, slot));
+                    }
+                }
+            }
+            sort_by_key_desc(&mut order, |&(id, _)| u32::MAX - id);
+            for &(_, slot) in order.iter() {
+                let Some((line, g)) = self
+                    .slots
+                    .get(slot)
+                    .and_then(|t| t.as_ref())
+                    .map(|t| (t.line, t.strength))
+                else {
+                    continue;
+                };
+                for forward in [false, true] {
+                    if live >= cap {
+                        break;
+                    }
+                    // the occluder's own edges are tracks that cross the gap
+                    let crossed = |gap: &Line| {
+                        self.slots
+                            .iter()
+                            .flatten()
+                            .any(|t| t.visible && crosses(&t.line, gap, CROSS_SLACK))
+                    };
+                    let Some(stub) = stub_beyond(&line, g, scorer, params, forward, crossed) else {
+                        continue;
+                    };
+                    let covered = self
+                        .slots
+                        .iter()
+                        .flatten()
+                        .any(|t| sim(&t.line, &stub) < params.match_threshold);
+                    let Some(free) = self.slots.iter().position(|s| s.is_none()) else {
+                        break;
+                    };
+                    if covered {
+                        continue;
+                    }
+                    let id = self.alloc_id();
+                    let mu = stub.params();
+                    let mut filter = Filter::new(&mu, &cfg_short, particle::stream(seed, id));
+                    let est = filter.step(Some(&mu), &cfg_short, |l| scorer.likelihood(l));
+                    let mut t = Tracker {
+                        id,
+                        age: 0,
+                        hits: 0,
+                        missed: 0,
+                        filter,
+                        line: stub,
+                        strength: 0.0,
+                        since_match: 0,
+                        visible: false,
+                        short: true,
+                    };
+                    // not counted in `spawned`, which counts the detections that started
+                    // trackers (spawned + pool_full <= detections); a candidate that fails
+                    // at once is simply not started
+                    if let Fate::Lives = t.judge(&est.mean, &stub, scorer, params, (wf, hf)) {
+                        live += 1;
+                        if let Some(s) = self.slots.get_mut(free) {
+                            *s = Some(t);
+                        }
+                    }
                 }
             }
         }
@@ -1093,7 +1371,8 @@ impl TrackPool {
 
         // the frame's tracks: passed this frame, by id
         for t in self.slots.iter().flatten() {
-            if t.visible {
+            // a tracker started beyond an occluder is reported once confirmed
+            if t.visible && !(t.short && t.hits < params.confirm) {
                 let _ = out.push(Track {
                     id: t.id,
                     line: t.line,
@@ -1635,7 +1914,15 @@ mod tests {
     fn top_edge_tracks(
         p: &TrackParams,
         occluder: core::ops::Range<usize>,
-        dets: impl Fn(usize) -> heapless::Vec<Detection, 4>,
+        dets: impl Fn(usize) -> heapless::Vec<Detection, 8>,
+    ) -> heapless::Vec<Track, M_MAX> {
+        top_edge_tracks_behind(p, &[occluder], dets)
+    }
+
+    fn top_edge_tracks_behind(
+        p: &TrackParams,
+        occluders: &[core::ops::Range<usize>],
+        dets: impl Fn(usize) -> heapless::Vec<Detection, 8>,
     ) -> heapless::Vec<Track, M_MAX> {
         const W: usize = 340;
         const H: usize = 185;
@@ -1643,7 +1930,7 @@ mod tests {
         for y in 0..H {
             for x in 0..W {
                 let bar = (90..110).contains(&y) && (20..320).contains(&x);
-                px[y * W + x] = if occluder.contains(&x) {
+                px[y * W + x] = if occluders.iter().any(|o| o.contains(&x)) {
                     120
                 } else if bar {
                     140
@@ -1670,6 +1957,16 @@ mod tests {
 
     fn top(x1: f32, x2: f32) -> Detection {
         det(Line::new(x1, 89.5, x2, 89.5), 40.0 / 255.0)
+    }
+
+    /// The two vertical edges of the occluder band x0..x0 + w (brighter than the
+    /// background, which is most of their length), as detections.
+    fn side_edges(x0: f32, w: f32) -> [Detection; 2] {
+        let g = 20.0 / 255.0;
+        [
+            det(Line::new(x0 - 0.5, 180.0, x0 - 0.5, 5.0), g),
+            det(Line::new(x0 + w - 0.5, 5.0, x0 + w - 0.5, 180.0), g),
+        ]
     }
 
     fn extent(t: &Track) -> (f32, f32) {
@@ -1708,6 +2005,72 @@ mod tests {
             })
         };
         assert!(on(10.0, 156.0) && on(159.0, 330.0), "{tracks:?}");
+    }
+
+    #[test]
+    fn a_short_piece_between_two_occluders_gets_a_tracker_from_its_neighbours_line() {
+        // occluders at 150..160 and 175..185: the piece 160..175 (15 px) is too short for
+        // the detector, which sees the two long pieces only
+        let dets = |_: usize| {
+            let mut v = heapless::Vec::new();
+            v.push(top(20.0, 150.0)).unwrap();
+            v.push(top(185.0, 320.0)).unwrap();
+            for x in [150.0, 175.0] {
+                for e in side_edges(x, 10.0) {
+                    v.push(e).unwrap();
+                }
+            }
+            v
+        };
+        let occ = [150..160, 175..185];
+        let stub = |t: &Track| {
+            let (lo, hi) = extent(t);
+            lo > 156.0 && hi < 179.0 && hi - lo >= 9.0
+        };
+        let off = TrackParams {
+            stub_length: 0.0,
+            ..TrackParams::DEFAULT
+        };
+        let tracks = top_edge_tracks_behind(&off, &occ, dets);
+        assert!(!tracks.iter().any(stub), "{tracks:?}");
+        assert_eq!(tracks.len(), 2, "{tracks:?}");
+        let tracks = top_edge_tracks_behind(&TrackParams::DEFAULT, &occ, dets);
+        assert!(tracks.iter().any(stub), "{tracks:?}");
+        // the gaps must be crossed by the occluders' own tracks: without them, nothing
+        let lone = |f: usize| {
+            let mut v = dets(f);
+            v.truncate(2);
+            v
+        };
+        let alone = top_edge_tracks_behind(&TrackParams::DEFAULT, &occ, lone);
+        assert!(!alone.iter().any(stub), "{alone:?}");
+        // the long pieces keep their tracks, and nothing spans an occluder
+        assert_eq!(tracks.len(), 3, "{tracks:?}");
+        for t in tracks.iter() {
+            let (lo, hi) = extent(t);
+            assert!(
+                !((lo < 148.0 && hi > 162.0) || (lo < 173.0 && hi > 187.0)),
+                "{tracks:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn no_short_tracker_beyond_an_edge_that_ends_or_continues_long() {
+        // a bar edge 20..320 with one occluder at 150..165: the piece beyond is long (its
+        // own detection's), and past the bar's ends there is no edge
+        let dets = |_: usize| {
+            let mut v = heapless::Vec::new();
+            v.push(top(20.0, 150.0)).unwrap();
+            v.push(top(165.0, 320.0)).unwrap();
+            for e in side_edges(150.0, 15.0) {
+                v.push(e).unwrap();
+            }
+            v
+        };
+        let tracks = top_edge_tracks(&TrackParams::DEFAULT, 150..165, dets);
+        assert_eq!(tracks.len(), 2, "{tracks:?}");
+        assert!(tracks.iter().all(|t| t.line.length() > 100.0), "{tracks:?}");
     }
 
     #[test]
