@@ -22,11 +22,14 @@
 //! choices checked by the synthetic-bar and snow tests in `tests/tests/detector.rs` and
 //! explained in `docs/detector.md`): `min_votes` 20 and `min_length` 20 px (a line must
 //! span 6% of the width), `fill_gap` 15 px with runs at least 70% covered by edge
-//! pixels (`min_fill`, see [`crate::hough`]), at most 40 peaks, suppression ±1 bin (a
-//! bar 6 px wide still yields both edges), votes within ±10° of each pixel's gradient.
+//! pixels (`min_fill`, see [`crate::hough`]), at most 40 peaks per round, suppression ±1
+//! bin (a bar 6 px wide still yields both edges), votes within ±10° of each pixel's
+//! gradient, two rounds of voting (`rounds`: the second finds the edges whose bin
+//! neighbours a stronger edge's, such as the far piece of a bar behind a crossing
+//! member, 1 px off the near piece's line).
 //!
-//! **Cost.** One Canny run (a fixed number of passes over the frame), one accumulator
-//! pass, ≤ `max_peaks` band walks, ≤ [`crate::hough::S_MAX`] Gabor evaluations of 96
+//! **Cost.** One Canny run (a fixed number of passes over the frame), `rounds`
+//! accumulator passes, ≤ `rounds`·`max_peaks` band walks, ≤ [`crate::hough::S_MAX`] Gabor evaluations of 96
 //! taps. Bounded whatever the frame holds; see `host/benches/detect.rs` for timings.
 //!
 //! **Memory.** [`scratch_words`] u32 words (≤ 1.5·w·h) and w·h bytes of caller scratch
@@ -189,6 +192,13 @@ impl Tunable for DetectParams {
             true,
         ),
         field(
+            "rounds",
+            "Hough rounds: later ones vote with the edge pixels no segment took",
+            1.0,
+            hough::ROUNDS_MAX as f64,
+            true,
+        ),
+        field(
             "suppress_theta",
             "peak suppression half-size along θ (bins)",
             0.0,
@@ -307,6 +317,7 @@ impl Tunable for DetectParams {
             "dir_window" => h.dir_window as f64,
             "min_votes" => h.min_votes as f64,
             "max_peaks" => h.max_peaks as f64,
+            "rounds" => h.rounds as f64,
             "suppress_theta" => h.suppress_theta as f64,
             "suppress_rho" => h.suppress_rho as f64,
             "fill_gap" => h.fill_gap as f64,
@@ -342,6 +353,7 @@ impl Tunable for DetectParams {
             "dir_window" => h.dir_window = v,
             "min_votes" => h.min_votes = value as u32,
             "max_peaks" => h.max_peaks = value as usize,
+            "rounds" => h.rounds = value as usize,
             "suppress_theta" => h.suppress_theta = value as usize,
             "suppress_rho" => h.suppress_rho = value as usize,
             "fill_gap" => h.fill_gap = v,

@@ -24,7 +24,15 @@
 //!    MATLAB's `houghlines` returns the two end pixels). A kept segment's pixels are
 //!    marked used, so a later peak of the same edge cannot extract it again. At most
 //!    [`S_MAX`] segments (the rest counted).
-//! 4. **Merge.** Segments of one edge (unsigned angle within `merge_angle`, the shorter's
+//! 4. **Rounds.** Steps 1–3 run `rounds` times (default 2). Each later round votes
+//!    only with the edge pixels no segment has taken, and skips the bins the round
+//!    before walked. The 3x3 maximum rule and the ±1-bin suppression of step 2 keep one
+//!    peak per edge, but they also hide a second edge whose bin neighbours a stronger
+//!    one's: the two edges of a cable 3 px wide, or the far piece of a bar behind a
+//!    crossing member when it lies 1 px off the near piece's line (seen on `inspection`:
+//!    a 133 px edge lost that way). Its pixels were never taken, so the next round
+//!    finds it. See `docs/detector.md` ("Hough rounds") for what it changes on clips.
+//! 5. **Merge.** Segments of one edge (unsigned angle within `merge_angle`, the shorter's
 //!    endpoints within `merge_distance` of the longer's line, overlapping or with a gap
 //!    below `fill_gap`) become one, along the longer's line over their union.
 //!
@@ -41,9 +49,10 @@
 //! clip `mbari-midwater-snow` (60 frames, no background) 11 → 8 false detections,
 //! where `fill_gap` = 15 alone gave 148.
 //!
-//! **Cost.** Votes ≤ edge pixels × (2·window/step + 1); one pass over the accumulator;
-//! per peak a walk of at most the frame's diagonal × (band height ≤ ρ step·√2 + 1); the
-//! merge is ≤ [`S_MAX`]²/2 pair tests. All bounded by the frame size and the capacities.
+//! **Cost.** Per round: votes ≤ edge pixels × (2·window/step + 1) (later rounds only
+//! the untaken pixels); one pass over the accumulator; per peak a walk of at most the
+//! frame's diagonal × (band height ≤ ρ step·√2 + 1). Then the merge, ≤ [`S_MAX`]²/2
+//! pair tests. All bounded by the frame size, `rounds` and the capacities.
 //!
 //! **Memory.** The accumulator (nθ·nρ u32) in the word scratch; everything else is a few
 //! KiB of fixed arrays on the stack.
@@ -60,6 +69,8 @@ pub const BORDER_REACH: f32 = 6.0;
 pub const C_MAX: usize = 256;
 /// Largest `max_peaks`.
 pub const P_MAX: usize = 64;
+/// Largest `rounds`.
+pub const ROUNDS_MAX: usize = 3;
 /// Capacity of the segment list.
 pub const S_MAX: usize = 128;
 /// Largest number of θ bins (θ step ≥ 0.5°).
@@ -80,8 +91,12 @@ pub struct HoughParams {
     pub dir_window: f32,
     /// Fewest votes of a peak.
     pub min_votes: u32,
-    /// Most peaks per frame (≤ [`P_MAX`]).
+    /// Most peaks per round (≤ [`P_MAX`]).
     pub max_peaks: usize,
+    /// Rounds of voting (1..=[`ROUNDS_MAX`]): each round after the first votes with the
+    /// edge pixels no segment has taken yet, so an edge whose (θ, ρ) bin neighbours a
+    /// stronger edge's (not a 3x3 maximum in round one) gets its own peak.
+    pub rounds: usize,
     /// Peak suppression half-size along θ (bins).
     pub suppress_theta: usize,
     /// Peak suppression half-size along ρ (bins).
@@ -111,6 +126,7 @@ impl HoughParams {
         dir_window: 10.0,
         min_votes: 20,
         max_peaks: 40,
+        rounds: 2,
         suppress_theta: 1,
         suppress_rho: 1,
         fill_gap: 15.0,
@@ -385,127 +401,142 @@ pub fn segments(
     let cand = rest.get_mut(..C_MAX).unwrap_or(&mut []);
     let g = Geom::new(w, h, p, tab);
     let mut c = HoughCounters::default();
-    // 1. vote
-    acc.iter_mut().for_each(|v| *v = 0);
-    for y in 0..h {
-        let Some(row) = edges.get(y * w..y * w + w) else {
-            continue;
-        };
-        // 8 pixels at a time: a group where no byte has bit 7 holds no edge pixel
-        for (gi, group) in row.chunks(8).enumerate() {
-            let bits = <[u8; 8]>::try_from(group).map_or(u64::MAX, u64::from_le_bytes);
-            if bits & 0x8080_8080_8080_8080 == 0 {
+    // the peaks of the round before (their bins are walked: a later round skips them)
+    let mut peaks: heapless::Vec<(u16, u16), P_MAX> = heapless::Vec::new();
+    for _ in 0..p.rounds.clamp(1, ROUNDS_MAX) {
+        // 1. vote (later rounds: only the pixels no segment has taken are still EDGE)
+        acc.iter_mut().for_each(|v| *v = 0);
+        for y in 0..h {
+            let Some(row) = edges.get(y * w..y * w + w) else {
                 continue;
-            }
-            for (k, &e) in group.iter().enumerate() {
-                if e & 0xC0 != EDGE {
+            };
+            // 8 pixels at a time: a group where no byte has bit 7 holds no edge pixel
+            for (gi, group) in row.chunks(8).enumerate() {
+                let bits = <[u8; 8]>::try_from(group).map_or(u64::MAX, u64::from_le_bytes);
+                if bits & 0x8080_8080_8080_8080 == 0 {
                     continue;
                 }
-                let x = gi * 8 + k;
-                let (s, cnt) = g.window(canny::direction(e));
-                // the window wraps at 180°: θ bins s.. then 0..
-                let first = cnt.min(g.n_theta - s);
-                g.vote(acc, s, first, x, y);
-                g.vote(acc, 0, cnt - first, x, y);
-                c.votes = c.votes.saturating_add(cnt as u32);
+                for (k, &e) in group.iter().enumerate() {
+                    if e & 0xC0 != EDGE {
+                        continue;
+                    }
+                    let x = gi * 8 + k;
+                    let (s, cnt) = g.window(canny::direction(e));
+                    // the window wraps at 180°: θ bins s.. then 0..
+                    let first = cnt.min(g.n_theta - s);
+                    g.vote(acc, s, first, x, y);
+                    g.vote(acc, 0, cnt - first, x, y);
+                    c.votes = c.votes.saturating_add(cnt as u32);
+                }
             }
         }
-    }
-    // 2. peaks
-    let mut n_cand = 0usize;
-    let mut bar = p.min_votes.max(1);
-    let at = |acc: &[u32], t: isize, r: isize| -> u32 {
-        // θ wraps with ρ mirrored
-        let (t, r) = if t < 0 {
-            (t + g.n_theta as isize, g.n_rho as isize - 1 - r)
-        } else if t >= g.n_theta as isize {
-            (t - g.n_theta as isize, g.n_rho as isize - 1 - r)
-        } else {
-            (t, r)
+        // a bin the previous round walked holds only pixels its runs refused: walking it
+        // again finds nothing, so it is no peak (and no longer hides its neighbours)
+        for &(t, r) in peaks.iter() {
+            if let Some(v) = acc.get_mut(t as usize * g.n_rho + r as usize) {
+                *v = 0;
+            }
+        }
+        peaks.clear();
+        // 2. peaks
+        let mut n_cand = 0usize;
+        let mut bar = p.min_votes.max(1);
+        let at = |acc: &[u32], t: isize, r: isize| -> u32 {
+            // θ wraps with ρ mirrored
+            let (t, r) = if t < 0 {
+                (t + g.n_theta as isize, g.n_rho as isize - 1 - r)
+            } else if t >= g.n_theta as isize {
+                (t - g.n_theta as isize, g.n_rho as isize - 1 - r)
+            } else {
+                (t, r)
+            };
+            if r < 0 || r >= g.n_rho as isize {
+                return 0;
+            }
+            acc.get(t as usize * g.n_rho + r as usize)
+                .copied()
+                .unwrap_or(0)
         };
-        if r < 0 || r >= g.n_rho as isize {
-            return 0;
-        }
-        acc.get(t as usize * g.n_rho + r as usize)
-            .copied()
-            .unwrap_or(0)
-    };
-    for t in 0..g.n_theta {
-        for r in 0..g.n_rho {
-            let v = acc.get(t * g.n_rho + r).copied().unwrap_or(0);
-            if v < bar {
-                continue;
-            }
-            let (ti, ri) = (t as isize, r as isize);
-            let mut is_max = true;
-            'nb: for dt in -1..=1isize {
-                for dr in -1..=1isize {
-                    if (dt, dr) != (0, 0) && at(acc, ti + dt, ri + dr) > v {
-                        is_max = false;
-                        break 'nb;
+        for t in 0..g.n_theta {
+            for r in 0..g.n_rho {
+                let v = acc.get(t * g.n_rho + r).copied().unwrap_or(0);
+                if v < bar {
+                    continue;
+                }
+                let (ti, ri) = (t as isize, r as isize);
+                let mut is_max = true;
+                'nb: for dt in -1..=1isize {
+                    for dr in -1..=1isize {
+                        if (dt, dr) != (0, 0) && at(acc, ti + dt, ri + dr) > v {
+                            is_max = false;
+                            break 'nb;
+                        }
                     }
                 }
-            }
-            if !is_max {
-                continue;
-            }
-            if n_cand >= cand.len() {
-                // keep the stronger half, raise the bar
-                let cand = cand.get_mut(..n_cand).unwrap_or(&mut []);
-                cand.sort_unstable_by(|a, b| b.cmp(a));
-                let keep = cand.len() / 2;
-                c.candidates_dropped = c.candidates_dropped.saturating_add((n_cand - keep) as u32);
-                n_cand = keep;
-                let last = keep.checked_sub(1).and_then(|i| cand.get(i)).copied();
-                bar = last.map_or(bar, |l| unpack(l).0.saturating_add(1)).max(bar);
-                if v < bar {
-                    c.candidates_dropped = c.candidates_dropped.saturating_add(1);
+                if !is_max {
                     continue;
                 }
-            }
-            if let Some(slot) = cand.get_mut(n_cand) {
-                *slot = pack(v, t, r);
-                n_cand += 1;
+                if n_cand >= cand.len() {
+                    // keep the stronger half, raise the bar
+                    let cand = cand.get_mut(..n_cand).unwrap_or(&mut []);
+                    cand.sort_unstable_by(|a, b| b.cmp(a));
+                    let keep = cand.len() / 2;
+                    c.candidates_dropped =
+                        c.candidates_dropped.saturating_add((n_cand - keep) as u32);
+                    n_cand = keep;
+                    let last = keep.checked_sub(1).and_then(|i| cand.get(i)).copied();
+                    bar = last.map_or(bar, |l| unpack(l).0.saturating_add(1)).max(bar);
+                    if v < bar {
+                        c.candidates_dropped = c.candidates_dropped.saturating_add(1);
+                        continue;
+                    }
+                }
+                if let Some(slot) = cand.get_mut(n_cand) {
+                    *slot = pack(v, t, r);
+                    n_cand += 1;
+                }
             }
         }
-    }
-    let cand = cand.get_mut(..n_cand).unwrap_or(&mut []);
-    cand.sort_unstable_by(|a, b| b.cmp(a));
-    let mut peaks: heapless::Vec<(u16, u16), P_MAX> = heapless::Vec::new();
-    let cap = p.max_peaks.min(P_MAX);
-    let (st, sr) = (p.suppress_theta as isize, p.suppress_rho as isize);
-    for &packed in cand.iter() {
-        let (_, t, r) = unpack(packed);
-        let (t, r) = (t as u16, r as u16);
-        let suppressed = peaks.iter().any(|&(pt, pr)| {
-            let mut dt = t as isize - pt as isize;
-            let mut rr = r as isize;
-            let nt = g.n_theta as isize;
-            if dt > nt / 2 {
-                dt -= nt;
-                rr = g.n_rho as isize - 1 - rr;
-            } else if dt < -nt / 2 {
-                dt += nt;
-                rr = g.n_rho as isize - 1 - rr;
+        let cand = cand.get_mut(..n_cand).unwrap_or(&mut []);
+        cand.sort_unstable_by(|a, b| b.cmp(a));
+        let cap = p.max_peaks.min(P_MAX);
+        let (st, sr) = (p.suppress_theta as isize, p.suppress_rho as isize);
+        for &packed in cand.iter() {
+            let (_, t, r) = unpack(packed);
+            let (t, r) = (t as u16, r as u16);
+            let suppressed = peaks.iter().any(|&(pt, pr)| {
+                let mut dt = t as isize - pt as isize;
+                let mut rr = r as isize;
+                let nt = g.n_theta as isize;
+                if dt > nt / 2 {
+                    dt -= nt;
+                    rr = g.n_rho as isize - 1 - rr;
+                } else if dt < -nt / 2 {
+                    dt += nt;
+                    rr = g.n_rho as isize - 1 - rr;
+                }
+                dt.abs() <= st && (rr - pr as isize).abs() <= sr
+            });
+            if suppressed {
+                continue;
             }
-            dt.abs() <= st && (rr - pr as isize).abs() <= sr
-        });
-        if suppressed {
-            continue;
+            if peaks.len() >= cap {
+                c.peaks_dropped = c.peaks_dropped.saturating_add(1);
+                continue;
+            }
+            let _ = peaks.push((t, r));
         }
-        if peaks.len() >= cap {
-            c.peaks_dropped = c.peaks_dropped.saturating_add(1);
-            continue;
+        // 3. segments along each peak
+        for &(t, r) in peaks.iter() {
+            let t = t as usize;
+            let (ct, st) = g.cos_sin(t);
+            let band = Band::new(&g, t, r as usize, ct, st, w, h);
+            band.extract(edges, p, out, &mut c);
         }
-        let _ = peaks.push((t, r));
-    }
-    c.peaks = peaks.len() as u32;
-    // 3. segments along each peak
-    for &(t, r) in peaks.iter() {
-        let t = t as usize;
-        let (ct, st) = g.cos_sin(t);
-        let band = Band::new(&g, t, r as usize, ct, st, w, h);
-        band.extract(edges, p, out, &mut c);
+        c.peaks = c.peaks.saturating_add(peaks.len() as u32);
+        if peaks.is_empty() || out.is_full() {
+            break;
+        }
     }
     // 4. merge
     merge(out, p, &mut c);
@@ -924,6 +955,51 @@ mod tests {
     }
 
     #[test]
+    fn both_edges_of_a_thin_cable_are_found_by_the_second_round() {
+        // a bright cable 3 px wide (rows 30..33, x 10..110): its two edges are 3 px
+        // apart, in neighbouring ρ bins, so the first edge's peak suppresses the other's
+        // (±1 bin); its pixels are still unused, and the second round votes with them
+        let mut img = [30u8; W * H];
+        for y in 30..33 {
+            for x in 10..110 {
+                img[y * W + x] = 90;
+            }
+        }
+        // long segments parallel to the cable, by the side of it they lie on
+        let sides = |segs: &Segments| {
+            let mut n = (0, 0);
+            for l in segs.iter().filter(|l| l.length() > 60.0) {
+                let ym = 0.5 * (l.y1 + l.y2);
+                if math::abs(l.y2 - l.y1) < 1.0 {
+                    if ym < 31.0 {
+                        n.0 += 1;
+                    } else {
+                        n.1 += 1;
+                    }
+                }
+            }
+            n
+        };
+        let one = HoughParams {
+            rounds: 1,
+            ..HoughParams::DEFAULT
+        };
+        let (segs1, c1) = detect_lines(&img, &one);
+        let (segs2, c2) = detect_lines(&img, &HoughParams::DEFAULT);
+        let (a, b) = sides(&segs1);
+        assert_eq!(a + b, 1, "round one finds one edge: {segs1:?}");
+        assert_eq!(sides(&segs2), (1, 1), "two rounds find both: {segs2:?}");
+        assert!(c2.peaks > c1.peaks);
+        // a third round finds nothing more
+        let three = HoughParams {
+            rounds: 3,
+            ..HoughParams::DEFAULT
+        };
+        let (segs3, _) = detect_lines(&img, &three);
+        assert_eq!(segs3.len(), segs2.len());
+    }
+
+    #[test]
     fn gap_below_fill_gap_is_bridged_and_above_is_not() {
         let mk = |gap: usize| {
             let mut img = [30u8; W * H];
@@ -1069,7 +1145,7 @@ mod tests {
         };
         let (segs, c) = detect_lines(&img, &p);
         assert!(segs.len() <= S_MAX);
-        assert!(c.peaks as usize <= p.max_peaks);
+        assert!(c.peaks as usize <= p.max_peaks * p.rounds);
         assert!(c.peaks_dropped > 0 || c.candidates_dropped > 0);
         let mut chk = [0u8; W * H];
         for y in 0..H {
@@ -1079,7 +1155,7 @@ mod tests {
         }
         let (segs, c) = detect_lines(&chk, &p);
         assert!(segs.len() <= S_MAX);
-        assert!(c.peaks as usize <= p.max_peaks);
+        assert!(c.peaks as usize <= p.max_peaks * p.rounds);
     }
 
     #[test]
