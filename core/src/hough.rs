@@ -404,135 +404,7 @@ pub fn segments(
     // the peaks of the round before (their bins are walked: a later round skips them)
     let mut peaks: heapless::Vec<(u16, u16), P_MAX> = heapless::Vec::new();
     for _ in 0..p.rounds.clamp(1, ROUNDS_MAX) {
-        // 1. vote (later rounds: only the pixels no segment has taken are still EDGE)
-        acc.iter_mut().for_each(|v| *v = 0);
-        for y in 0..h {
-            let Some(row) = edges.get(y * w..y * w + w) else {
-                continue;
-            };
-            // 8 pixels at a time: a group where no byte has bit 7 holds no edge pixel
-            for (gi, group) in row.chunks(8).enumerate() {
-                let bits = <[u8; 8]>::try_from(group).map_or(u64::MAX, u64::from_le_bytes);
-                if bits & 0x8080_8080_8080_8080 == 0 {
-                    continue;
-                }
-                for (k, &e) in group.iter().enumerate() {
-                    if e & 0xC0 != EDGE {
-                        continue;
-                    }
-                    let x = gi * 8 + k;
-                    let (s, cnt) = g.window(canny::direction(e));
-                    // the window wraps at 180°: θ bins s.. then 0..
-                    let first = cnt.min(g.n_theta - s);
-                    g.vote(acc, s, first, x, y);
-                    g.vote(acc, 0, cnt - first, x, y);
-                    c.votes = c.votes.saturating_add(cnt as u32);
-                }
-            }
-        }
-        // a bin the previous round walked holds only pixels its runs refused: walking it
-        // again finds nothing, so it is no peak (and no longer hides its neighbours)
-        for &(t, r) in peaks.iter() {
-            if let Some(v) = acc.get_mut(t as usize * g.n_rho + r as usize) {
-                *v = 0;
-            }
-        }
-        peaks.clear();
-        // 2. peaks
-        let mut n_cand = 0usize;
-        let mut bar = p.min_votes.max(1);
-        let at = |acc: &[u32], t: isize, r: isize| -> u32 {
-            // θ wraps with ρ mirrored
-            let (t, r) = if t < 0 {
-                (t + g.n_theta as isize, g.n_rho as isize - 1 - r)
-            } else if t >= g.n_theta as isize {
-                (t - g.n_theta as isize, g.n_rho as isize - 1 - r)
-            } else {
-                (t, r)
-            };
-            if r < 0 || r >= g.n_rho as isize {
-                return 0;
-            }
-            acc.get(t as usize * g.n_rho + r as usize)
-                .copied()
-                .unwrap_or(0)
-        };
-        for t in 0..g.n_theta {
-            for r in 0..g.n_rho {
-                let v = acc.get(t * g.n_rho + r).copied().unwrap_or(0);
-                if v < bar {
-                    continue;
-                }
-                let (ti, ri) = (t as isize, r as isize);
-                let mut is_max = true;
-                'nb: for dt in -1..=1isize {
-                    for dr in -1..=1isize {
-                        if (dt, dr) != (0, 0) && at(acc, ti + dt, ri + dr) > v {
-                            is_max = false;
-                            break 'nb;
-                        }
-                    }
-                }
-                if !is_max {
-                    continue;
-                }
-                if n_cand >= cand.len() {
-                    // keep the stronger half, raise the bar
-                    let cand = cand.get_mut(..n_cand).unwrap_or(&mut []);
-                    cand.sort_unstable_by(|a, b| b.cmp(a));
-                    let keep = cand.len() / 2;
-                    c.candidates_dropped =
-                        c.candidates_dropped.saturating_add((n_cand - keep) as u32);
-                    n_cand = keep;
-                    let last = keep.checked_sub(1).and_then(|i| cand.get(i)).copied();
-                    bar = last.map_or(bar, |l| unpack(l).0.saturating_add(1)).max(bar);
-                    if v < bar {
-                        c.candidates_dropped = c.candidates_dropped.saturating_add(1);
-                        continue;
-                    }
-                }
-                if let Some(slot) = cand.get_mut(n_cand) {
-                    *slot = pack(v, t, r);
-                    n_cand += 1;
-                }
-            }
-        }
-        let cand = cand.get_mut(..n_cand).unwrap_or(&mut []);
-        cand.sort_unstable_by(|a, b| b.cmp(a));
-        let cap = p.max_peaks.min(P_MAX);
-        let (st, sr) = (p.suppress_theta as isize, p.suppress_rho as isize);
-        for &packed in cand.iter() {
-            let (_, t, r) = unpack(packed);
-            let (t, r) = (t as u16, r as u16);
-            let suppressed = peaks.iter().any(|&(pt, pr)| {
-                let mut dt = t as isize - pt as isize;
-                let mut rr = r as isize;
-                let nt = g.n_theta as isize;
-                if dt > nt / 2 {
-                    dt -= nt;
-                    rr = g.n_rho as isize - 1 - rr;
-                } else if dt < -nt / 2 {
-                    dt += nt;
-                    rr = g.n_rho as isize - 1 - rr;
-                }
-                dt.abs() <= st && (rr - pr as isize).abs() <= sr
-            });
-            if suppressed {
-                continue;
-            }
-            if peaks.len() >= cap {
-                c.peaks_dropped = c.peaks_dropped.saturating_add(1);
-                continue;
-            }
-            let _ = peaks.push((t, r));
-        }
-        // 3. segments along each peak
-        for &(t, r) in peaks.iter() {
-            let t = t as usize;
-            let (ct, st) = g.cos_sin(t);
-            let band = Band::new(&g, t, r as usize, ct, st, w, h);
-            band.extract(edges, p, out, &mut c);
-        }
+        one_round(edges, w, h, p, &g, acc, cand, &mut peaks, out, &mut c);
         c.peaks = c.peaks.saturating_add(peaks.len() as u32);
         if peaks.is_empty() || out.is_full() {
             break;
@@ -541,6 +413,153 @@ pub fn segments(
     // 4. merge
     merge(out, p, &mut c);
     Ok(c)
+}
+
+/// One round of steps 1–3 (see the module doc): votes with the untaken edge pixels,
+/// skips the bins of the round before (`peaks` holds them on entry, this round's on
+/// return) and walks the new peaks' bands. Not inlined: the rounds share one frame.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn one_round(
+    edges: &mut [u8],
+    w: usize,
+    h: usize,
+    p: &HoughParams,
+    g: &Geom<'_>,
+    acc: &mut [u32],
+    cand: &mut [u32],
+    peaks: &mut heapless::Vec<(u16, u16), P_MAX>,
+    out: &mut Segments,
+    c: &mut HoughCounters,
+) {
+    // 1. vote (later rounds: only the pixels no segment has taken are still EDGE)
+    acc.iter_mut().for_each(|v| *v = 0);
+    for y in 0..h {
+        let Some(row) = edges.get(y * w..y * w + w) else {
+            continue;
+        };
+        // 8 pixels at a time: a group where no byte has bit 7 holds no edge pixel
+        for (gi, group) in row.chunks(8).enumerate() {
+            let bits = <[u8; 8]>::try_from(group).map_or(u64::MAX, u64::from_le_bytes);
+            if bits & 0x8080_8080_8080_8080 == 0 {
+                continue;
+            }
+            for (k, &e) in group.iter().enumerate() {
+                if e & 0xC0 != EDGE {
+                    continue;
+                }
+                let x = gi * 8 + k;
+                let (s, cnt) = g.window(canny::direction(e));
+                // the window wraps at 180°: θ bins s.. then 0..
+                let first = cnt.min(g.n_theta - s);
+                g.vote(acc, s, first, x, y);
+                g.vote(acc, 0, cnt - first, x, y);
+                c.votes = c.votes.saturating_add(cnt as u32);
+            }
+        }
+    }
+    // a bin the previous round walked holds only pixels its runs refused: walking it
+    // again finds nothing, so it is no peak (and no longer hides its neighbours)
+    for &(t, r) in peaks.iter() {
+        if let Some(v) = acc.get_mut(t as usize * g.n_rho + r as usize) {
+            *v = 0;
+        }
+    }
+    peaks.clear();
+    // 2. peaks
+    let mut n_cand = 0usize;
+    let mut bar = p.min_votes.max(1);
+    let at = |acc: &[u32], t: isize, r: isize| -> u32 {
+        // θ wraps with ρ mirrored
+        let (t, r) = if t < 0 {
+            (t + g.n_theta as isize, g.n_rho as isize - 1 - r)
+        } else if t >= g.n_theta as isize {
+            (t - g.n_theta as isize, g.n_rho as isize - 1 - r)
+        } else {
+            (t, r)
+        };
+        if r < 0 || r >= g.n_rho as isize {
+            return 0;
+        }
+        acc.get(t as usize * g.n_rho + r as usize)
+            .copied()
+            .unwrap_or(0)
+    };
+    for t in 0..g.n_theta {
+        for r in 0..g.n_rho {
+            let v = acc.get(t * g.n_rho + r).copied().unwrap_or(0);
+            if v < bar {
+                continue;
+            }
+            let (ti, ri) = (t as isize, r as isize);
+            let mut is_max = true;
+            'nb: for dt in -1..=1isize {
+                for dr in -1..=1isize {
+                    if (dt, dr) != (0, 0) && at(acc, ti + dt, ri + dr) > v {
+                        is_max = false;
+                        break 'nb;
+                    }
+                }
+            }
+            if !is_max {
+                continue;
+            }
+            if n_cand >= cand.len() {
+                // keep the stronger half, raise the bar
+                let cand = cand.get_mut(..n_cand).unwrap_or(&mut []);
+                cand.sort_unstable_by(|a, b| b.cmp(a));
+                let keep = cand.len() / 2;
+                c.candidates_dropped = c.candidates_dropped.saturating_add((n_cand - keep) as u32);
+                n_cand = keep;
+                let last = keep.checked_sub(1).and_then(|i| cand.get(i)).copied();
+                bar = last.map_or(bar, |l| unpack(l).0.saturating_add(1)).max(bar);
+                if v < bar {
+                    c.candidates_dropped = c.candidates_dropped.saturating_add(1);
+                    continue;
+                }
+            }
+            if let Some(slot) = cand.get_mut(n_cand) {
+                *slot = pack(v, t, r);
+                n_cand += 1;
+            }
+        }
+    }
+    let cand = cand.get_mut(..n_cand).unwrap_or(&mut []);
+    cand.sort_unstable_by(|a, b| b.cmp(a));
+    let cap = p.max_peaks.min(P_MAX);
+    let (st, sr) = (p.suppress_theta as isize, p.suppress_rho as isize);
+    for &packed in cand.iter() {
+        let (_, t, r) = unpack(packed);
+        let (t, r) = (t as u16, r as u16);
+        let suppressed = peaks.iter().any(|&(pt, pr)| {
+            let mut dt = t as isize - pt as isize;
+            let mut rr = r as isize;
+            let nt = g.n_theta as isize;
+            if dt > nt / 2 {
+                dt -= nt;
+                rr = g.n_rho as isize - 1 - rr;
+            } else if dt < -nt / 2 {
+                dt += nt;
+                rr = g.n_rho as isize - 1 - rr;
+            }
+            dt.abs() <= st && (rr - pr as isize).abs() <= sr
+        });
+        if suppressed {
+            continue;
+        }
+        if peaks.len() >= cap {
+            c.peaks_dropped = c.peaks_dropped.saturating_add(1);
+            continue;
+        }
+        let _ = peaks.push((t, r));
+    }
+    // 3. segments along each peak
+    for &(t, r) in peaks.iter() {
+        let t = t as usize;
+        let (ct, st) = g.cos_sin(t);
+        let band = Band::new(g, t, r as usize, ct, st, w, h);
+        band.extract(edges, p, out, c);
+    }
 }
 
 /// The pixels whose vote for θ bin `t` fell in ρ bin `r`.
@@ -795,11 +814,22 @@ impl Band<'_> {
 /// Step 4: merges segments of one edge, longest first.
 #[inline(never)]
 fn merge(segs: &mut Segments, p: &HoughParams, c: &mut HoughCounters) {
-    segs.sort_unstable_by(|a, b| {
-        b.length()
-            .partial_cmp(&a.length())
-            .unwrap_or(core::cmp::Ordering::Equal)
-    });
+    // longest first, by insertion (stable, ≤ S_MAX²/2 moves, no recursion: the
+    // library's quicksort recursed one frame of ~800 bytes deeper on the Cortex-M7 once
+    // the second Hough round brought more segments)
+    for i in 1..segs.len() {
+        let mut j = i;
+        while j > 0 {
+            let (Some(a), Some(b)) = (segs.get(j - 1), segs.get(j)) else {
+                break;
+            };
+            if a.length() >= b.length() || b.length().is_nan() {
+                break;
+            }
+            segs.swap(j - 1, j);
+            j -= 1;
+        }
+    }
     let ca = math::cos(p.merge_angle * (core::f32::consts::PI / 180.0));
     let mut alive = [true; S_MAX];
     let n = segs.len();
