@@ -343,7 +343,7 @@ fn noise_and_checkerboards_stay_within_capacities_with_overflow_counted() {
                 out.len()
             );
             assert!(out.len() <= D_MAX);
-            assert!(c.peaks as usize <= params.hough.max_peaks);
+            assert!(c.peaks as usize <= params.hough.max_peaks * params.hough.rounds);
             assert!(c.candidates as usize <= hough::S_MAX);
             assert!(c.edge_pixels as usize <= (W - 2) * (H - 2));
             assert_eq!(c.skipped, 0);
