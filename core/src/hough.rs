@@ -814,22 +814,8 @@ impl Band<'_> {
 /// Step 4: merges segments of one edge, longest first.
 #[inline(never)]
 fn merge(segs: &mut Segments, p: &HoughParams, c: &mut HoughCounters) {
-    // longest first, by insertion (stable, ≤ S_MAX²/2 moves, no recursion: the
-    // library's quicksort recursed one frame of ~800 bytes deeper on the Cortex-M7 once
-    // the second Hough round brought more segments)
-    for i in 1..segs.len() {
-        let mut j = i;
-        while j > 0 {
-            let (Some(a), Some(b)) = (segs.get(j - 1), segs.get(j)) else {
-                break;
-            };
-            if a.length() >= b.length() || b.length().is_nan() {
-                break;
-            }
-            segs.swap(j - 1, j);
-            j -= 1;
-        }
-    }
+    // longest first (stable, no recursion: see `math::sort_by_key_desc`)
+    math::sort_by_key_desc(segs, |l| l.length());
     let ca = math::cos(p.merge_angle * (core::f32::consts::PI / 180.0));
     let mut alive = [true; S_MAX];
     let n = segs.len();

@@ -211,6 +211,31 @@ pub fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
     }
 }
 
+/// Stable insertion sort, largest key first: no recursion and no scratch, so its stack
+/// is one small frame whatever the input (the library's quicksort recursed ~800 bytes
+/// deeper on the Cortex-M7). For the short lists of the core (n ≤ 128: at most ~8,000
+/// comparisons). Keys compare by `PartialOrd`; NaN keys sort last.
+pub(crate) fn sort_by_key_desc<T: Copy, K: PartialOrd, F: Fn(&T) -> K>(v: &mut [T], key: F) {
+    for i in 1..v.len() {
+        let mut j = i;
+        while j > 0 {
+            let (Some(a), Some(b)) = (v.get(j - 1), v.get(j)) else {
+                break;
+            };
+            let (ka, kb) = (key(a), key(b));
+            // move b before a only when b's key is strictly larger (stability), or a's is NaN
+            let a_nan = ka.partial_cmp(&ka).is_none();
+            let b_nan = kb.partial_cmp(&kb).is_none();
+            if kb > ka || (a_nan && !b_nan) {
+                v.swap(j - 1, j);
+                j -= 1;
+            } else {
+                break;
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1067,6 +1067,40 @@ impl TrackPool {
         best.map(|(slot, s, _)| (slot, s))
     }
 
+    /// A tracker started on `line` (a detection, or a run beyond an occluder when
+    /// `short`) under a fresh id, after its first filter step, and what the survival
+    /// rule says of it. `birth` is the filter configuration, the run's seed and the frame
+    /// size.
+    fn newborn<S: EdgeScorer>(
+        &mut self,
+        line: Line,
+        strength: f32,
+        short: bool,
+        birth: (&FilterConfig, u64, (f32, f32)),
+        scorer: &S,
+        params: &TrackParams,
+    ) -> (Tracker, Fate) {
+        let (cfg, seed, size) = birth;
+        let id = self.alloc_id();
+        let mu = line.params();
+        let mut filter = Filter::new(&mu, cfg, particle::stream(seed, id));
+        let est = filter.step(Some(&mu), cfg, |l| scorer.likelihood(l));
+        let mut t = Tracker {
+            id,
+            age: 0,
+            hits: 0,
+            missed: 0,
+            filter,
+            line,
+            strength,
+            since_match: 0,
+            visible: false,
+            short,
+        };
+        let fate = t.judge(&est.mean, &line, scorer, params, size);
+        (t, fate)
+    }
+
     fn alloc_id(&mut self) -> u32 {
         // Skip ids still in use after a (very long) wrap-around: at most M_MAX + 1 tries.
         for _ in 0..=M_MAX {
@@ -1189,7 +1223,7 @@ impl TrackPool {
                 let _ = order.push(di);
             }
         }
-        sort_by_key_desc(&mut order, |&di| dets.get(di).map_or(0.0, |d| d.strength));
+        math::sort_by_key_desc(&mut order, |&di| dets.get(di).map_or(0.0, |d| d.strength));
         let cap = (params.pool_size as usize).clamp(1, M_MAX);
         let mut live = self.slots.iter().filter(|s| s.is_some()).count();
         for &di in order.iter() {
@@ -1211,23 +1245,9 @@ impl TrackPool {
                 c.pool_full += 1;
                 continue;
             };
-            let id = self.alloc_id();
-            let mu = d.line.params();
-            let mut filter = Filter::new(&mu, &cfg, particle::stream(seed, id));
-            let est = filter.step(Some(&mu), &cfg, |l| scorer.likelihood(l));
-            let mut t = Tracker {
-                id,
-                age: 0,
-                hits: 0,
-                missed: 0,
-                filter,
-                line: d.line,
-                strength: d.strength,
-                since_match: 0,
-                visible: false,
-                short: false,
-            };
-            match t.judge(&est.mean, &d.line, scorer, params, (wf, hf)) {
+            let birth = (&cfg, seed, (wf, hf));
+            let (t, fate) = self.newborn(d.line, d.strength, false, birth, scorer, params);
+            match fate {
                 Fate::Lives => {
                     c.spawned += 1;
                     if victim.is_some() {
@@ -1262,7 +1282,7 @@ impl TrackPool {
                     }
                 }
             }
-            sort_by_key_desc(&mut order, |&(id, _)| u32::MAX - id);
+            math::sort_by_key_desc(&mut order, |&(id, _)| u32::MAX - id);
             for &(_, slot) in order.iter() {
                 let Some((line, g)) = self
                     .slots
@@ -1297,26 +1317,12 @@ impl TrackPool {
                     if covered {
                         continue;
                     }
-                    let id = self.alloc_id();
-                    let mu = stub.params();
-                    let mut filter = Filter::new(&mu, &cfg_short, particle::stream(seed, id));
-                    let est = filter.step(Some(&mu), &cfg_short, |l| scorer.likelihood(l));
-                    let mut t = Tracker {
-                        id,
-                        age: 0,
-                        hits: 0,
-                        missed: 0,
-                        filter,
-                        line: stub,
-                        strength: 0.0,
-                        since_match: 0,
-                        visible: false,
-                        short: true,
-                    };
+                    let birth = (&cfg_short, seed, (wf, hf));
+                    let (t, fate) = self.newborn(stub, 0.0, true, birth, scorer, params);
                     // not counted in `spawned`, which counts the detections that started
                     // trackers (spawned + pool_full <= detections); a candidate that fails
                     // at once is simply not started
-                    if let Fate::Lives = t.judge(&est.mean, &stub, scorer, params, (wf, hf)) {
+                    if let Fate::Lives = fate {
                         live += 1;
                         if let Some(s) = self.slots.get_mut(free) {
                             *s = Some(t);
@@ -1345,7 +1351,7 @@ impl TrackPool {
                 None => (false, f32::NEG_INFINITY, 0, 0),
             }
         };
-        sort_by_key_desc(&mut live, rank);
+        math::sort_by_key_desc(&mut live, rank);
         for i in 0..live.len() {
             let Some(a) = live
                 .get(i)
@@ -1381,31 +1387,8 @@ impl TrackPool {
                 });
             }
         }
-        sort_by_key_desc(out, |t| u32::MAX - t.id);
+        math::sort_by_key_desc(out, |t| u32::MAX - t.id);
         c
-    }
-}
-
-/// Stable insertion sort, largest key first (n ≤ 64: at most ~2,000 comparisons).
-/// Keys compare by `PartialOrd`; NaN keys sort last.
-fn sort_by_key_desc<T: Copy, K: PartialOrd, F: Fn(&T) -> K>(v: &mut [T], key: F) {
-    for i in 1..v.len() {
-        let mut j = i;
-        while j > 0 {
-            let (Some(a), Some(b)) = (v.get(j - 1), v.get(j)) else {
-                break;
-            };
-            let (ka, kb) = (key(a), key(b));
-            // move b before a only when b's key is strictly larger (stability), or a's is NaN
-            let a_nan = ka.partial_cmp(&ka).is_none();
-            let b_nan = kb.partial_cmp(&kb).is_none();
-            if kb > ka || (a_nan && !b_nan) {
-                v.swap(j - 1, j);
-                j -= 1;
-            } else {
-                break;
-            }
-        }
     }
 }
 
@@ -2138,7 +2121,7 @@ mod tests {
     #[test]
     fn insertion_sort_is_stable_and_descending() {
         let mut v = [(1, 0.5f32), (2, 0.9), (3, 0.5), (4, f32::NAN), (5, 0.9)];
-        sort_by_key_desc(&mut v, |x| x.1);
+        math::sort_by_key_desc(&mut v, |x| x.1);
         let ids: [i32; 5] = v.map(|x| x.0);
         assert_eq!(ids, [2, 5, 1, 3, 4]);
     }
