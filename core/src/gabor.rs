@@ -422,9 +422,11 @@ pub fn strength_coarse(img: ImageView<'_, u8>, line: &Line, params: &GaborParams
 /// intensity as [`strength_coarse`]'s (an ideal step still gives G ≈ c, tested to the
 /// same 6%); the interpolation is 1-D across the column instead of bilinear, so on
 /// texture the two differ by interpolation noise. The envelope weights, the across
-/// profile and the normalisation are [`strength_coarse`]'s. A segment whose taps are
-/// not all inside the frame (or is degenerate) gets [`strength_coarse`] itself. The
-/// trackers' likelihood (eq. 3.6) uses it ([`crate::tracks::GaborScorer`]).
+/// profile and the normalisation are [`strength_coarse`]'s. Taps outside the frame read
+/// the replicated border, as [`strength_coarse`]'s do (a station's column is clamped
+/// into the frame, a tap's position along the column to its ends); a degenerate segment,
+/// or one more than 65,536 px away, gets [`strength_coarse`] itself. The trackers'
+/// likelihood (eq. 3.6) uses it ([`crate::tracks::GaborScorer`]).
 pub fn strength_coarse_axis(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) -> f32 {
     let r = AxisFrame::new(line, params, img.width(), img.height()).and_then(|f| {
         let dt = 1.0 / N_ALONG_COARSE as f32;
@@ -437,8 +439,8 @@ pub fn strength_coarse_axis(img: ImageView<'_, u8>, line: &Line, params: &GaborP
 }
 
 /// The full filter's strength G ([`strength`]: 16 stations) sampled on whole pixel
-/// columns (rows) as [`strength_coarse_axis`] does; [`strength`] itself when a tap is
-/// outside the frame. The trackers' reported strength uses it.
+/// columns (rows) as [`strength_coarse_axis`] does (the border replicated for taps
+/// outside the frame). The trackers' reported strength uses it.
 pub fn strength_axis(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) -> f32 {
     let r = AxisFrame::new(line, params, img.width(), img.height()).and_then(|f| {
         let dt = 1.0 / N_ALONG as f32;
@@ -452,8 +454,8 @@ pub fn strength_axis(img: ImageView<'_, u8>, line: &Line, params: &GaborParams) 
 
 /// The modified Gabor strength of [`modified_strength_given`] with every small filter
 /// sampled on whole pixel columns (rows) as [`strength_coarse_axis`] does, given
-/// `big` = [`strength_axis`]`(img, line, params)`; [`modified_strength_given`] itself
-/// when a tap is outside the frame. The trackers' survival test uses it.
+/// `big` = [`strength_axis`]`(img, line, params)` (the border replicated for taps outside
+/// the frame). The trackers' survival test uses it.
 pub fn modified_strength_axis_given(
     img: ImageView<'_, u8>,
     line: &Line,
@@ -508,6 +510,12 @@ struct AxisFrame {
     ns: usize,
     /// Minor offsets of the across taps j·s (fixed point, signed).
     off: [i32; N_ACROSS],
+    /// Every station's column and every tap's pixel pair lie inside the frame; when
+    /// false, [`AxisFrame::response`] clamps them (the frame's border replicated).
+    inside: bool,
+    /// Largest major index and largest minor coordinate (fixed point) of the frame.
+    amax: i32,
+    bmax: i32,
 }
 
 /// The across profile h_j in 1/4096 ([`ACROSS`] rounded): with a tap difference below
@@ -517,7 +525,8 @@ const ACROSS_Q: [i32; N_ACROSS] = [1640, 1458, 554];
 const ACROSS_Q_SUM: f32 = (1640 + 1458 + 554) as f32 / 4096.0;
 
 impl AxisFrame {
-    /// `None` for a degenerate segment or one with a tap's pixel pair outside the frame.
+    /// `None` for a degenerate segment, a frame smaller than 2x2, or a segment more than
+    /// [`AXIS_REACH`] px from the frame (its fixed-point walk could overflow).
     fn new(line: &Line, p: &GaborParams, w: usize, h: usize) -> Option<Self> {
         if !line.is_finite() || w < 2 || h < 2 || w >= 1 << 15 || h >= 1 << 15 {
             return None;
@@ -542,7 +551,10 @@ impl AxisFrame {
         let ext = N_ACROSS as f32 * s * math::abs(per_v) + 0.5 * math::abs(slope) + 1.0 / 32.0;
         let (amin, amax) = (a1.min(a1 + da), a1.max(a1 + da));
         let (bmin, bmax) = (b1.min(b1 + db) - ext, b1.max(b1 + db) + ext);
-        if !(amin >= 0.0 && amax <= (na - 1) as f32 && bmin >= 0.0 && bmax < (nb - 1) as f32) {
+        let inside =
+            amin >= 0.0 && amax <= (na - 1) as f32 && bmin >= 0.0 && bmax < (nb - 1) as f32;
+        let reach = AXIS_REACH as f32;
+        if !(amin >= -reach && amax <= reach && bmin >= -reach && bmax <= reach) {
             return None;
         }
         let mut off = [0i32; N_ACROSS];
@@ -559,19 +571,47 @@ impl AxisFrame {
             ms,
             ns,
             off,
+            inside,
+            amax: na as i32 - 1,
+            bmax: (nb as i32 - 1) << FB,
         })
     }
 
     /// Σ_i a_i Σ_j h_j (I(+) − I(−)) over the stations at t0 + i·dt of the segment, in
     /// gray levels, with h_j = [`ACROSS_Q`] / 4096; `None` if a tap's pixel pair is not in
     /// `data`. The stations are walked in fixed point: station i's exact point (a, b) is
-    /// moved along the segment to the nearest whole major coordinate.
+    /// moved along the segment to the nearest whole major coordinate. A segment not
+    /// `inside` the frame is sampled with the border replicated, as
+    /// [`sample`] does: a station's column is clamped into the frame after its minor
+    /// coordinate is found, and a tap's minor coordinate is clamped to [0, n − 1].
     fn response(&self, data: &[u8], t0: f32, dt: f32, along: &[f32]) -> Option<f32> {
+        if self.inside {
+            self.response_with::<false>(data, t0, dt, along)
+        } else {
+            self.response_with::<true>(data, t0, dt, along)
+        }
+    }
+
+    fn response_with<const CLAMP: bool>(
+        &self,
+        data: &[u8],
+        t0: f32,
+        dt: f32,
+        along: &[f32],
+    ) -> Option<f32> {
         let (ms, ns) = (self.ms, self.ns);
-        // a tap at fixed-point minor coordinate b on major index `col`, times 2^FB
+        let bmax = self.bmax;
+        // a tap at fixed-point minor coordinate b on major index `col`, times 2^FB; when
+        // clamping, b ∈ [0, bmax] and the pair (bi, bi + 1) stays in the frame with
+        // bi ≤ n − 2 (fr = 2^FB then reads pixel n − 1 exactly)
         let tap = |col: usize, b: i32| -> Option<i32> {
-            let bi = (b >> FB) as u32 as usize;
-            let fr = b & ((1 << FB) - 1);
+            let (bi, fr) = if CLAMP {
+                let b = b.clamp(0, bmax);
+                let bi = (b >> FB).min((bmax >> FB) - 1);
+                (bi as u32 as usize, b - (bi << FB))
+            } else {
+                ((b >> FB) as u32 as usize, b & ((1 << FB) - 1))
+            };
             let i = bi.wrapping_mul(ns).wrapping_add(col);
             let p0 = *data.get(i)? as i32;
             let p1 = *data.get(i.wrapping_add(ns))? as i32;
@@ -587,6 +627,7 @@ impl AxisFrame {
             let col = (a + (1 << (FB - 1))) >> FB;
             // minor coordinate where the segment's line meets major = col
             let b = b0 + k * sb + ((((col << FB) - a) * self.slope) >> FB);
+            let col = if CLAMP { col.clamp(0, self.amax) } else { col };
             let col = (col as u32 as usize).wrapping_mul(ms);
             let mut prof = 0i32;
             for (&o, &hq) in self.off.iter().zip(ACROSS_Q.iter()) {
@@ -597,6 +638,11 @@ impl AxisFrame {
         Some(acc * (1.0 / (ONE * 4096.0)))
     }
 }
+
+/// How far outside the frame (px, in either coordinate) the column-sampled filters
+/// still take a segment: the fixed-point walk (2^FB per px, i32) has room for 2^20 px,
+/// and frames are below 2^15 px.
+const AXIS_REACH: i32 = 1 << 16;
 
 fn filter_strength(
     img: ImageView<'_, u8>,
@@ -891,14 +937,70 @@ mod tests {
         }
     }
 
+    /// The column (row) sampled coarse filter evaluated by its formulas in f64: stations
+    /// at the nearest whole major coordinate, taps at the line's minor coordinate there
+    /// plus the normal offset, linear interpolation along the column, the border
+    /// replicated (major index and minor coordinate clamped into the frame).
+    fn naive_axis(px: &[u8], w: usize, h: usize, l: &Line, p: &GaborParams) -> f32 {
+        let at = |x: usize, y: usize| px[y * w + x] as f64;
+        let (dx, dy) = ((l.x2 - l.x1) as f64, (l.y2 - l.y1) as f64);
+        let len = libm::sqrt(dx * dx + dy * dy);
+        let step = math::clamp(p.width_per_length * len as f32, p.min_step, p.max_step) as f64;
+        let steep = dy.abs() > dx.abs();
+        // (major, minor) coordinates and the frame's extents in them
+        let (a1, b1, da, db, na, nb) = if steep {
+            (l.y1 as f64, l.x1 as f64, dy, dx, h, w)
+        } else {
+            (l.x1 as f64, l.y1 as f64, dx, dy, w, h)
+        };
+        let per_v = if steep { -len / dy } else { len / dx };
+        let (mut acc, mut norm) = (0.0f64, 0.0f64);
+        for (i, &a) in ALONG_COARSE.iter().enumerate() {
+            let tt = (i as f64 + 0.5) / N_ALONG_COARSE as f64;
+            let major = libm::floor(a1 + tt * da + 0.5);
+            let minor = b1 + (major - a1) * db / da;
+            let m = major.clamp(0.0, (na - 1) as f64) as usize;
+            for (j, &hq) in ACROSS_Q.iter().enumerate() {
+                let hj = hq as f64 / 4096.0;
+                let v = (j + 1) as f64 * step;
+                let mut pair = [0.0f64; 2];
+                for (k, sign) in [1.0f64, -1.0].into_iter().enumerate() {
+                    let b = (minor + sign * v * per_v).clamp(0.0, (nb - 1) as f64);
+                    let bi = (libm::floor(b) as usize).min(nb - 2);
+                    let f = b - bi as f64;
+                    let (p0, p1) = if steep {
+                        (at(bi, m), at(bi + 1, m))
+                    } else {
+                        (at(m, bi), at(m, bi + 1))
+                    };
+                    pair[k] = p0 + f * (p1 - p0);
+                }
+                acc += a as f64 * hj * (pair[0] - pair[1]);
+                norm += a as f64 * hj;
+            }
+        }
+        (acc / norm / 255.0) as f32
+    }
+
+    /// True when a station of `l` lies within rounding of a half-integer major
+    /// coordinate (the fixed-point walk may then pick the other column).
+    fn near_half(l: &Line) -> bool {
+        let (a1, da) = if libm::fabsf(l.y2 - l.y1) > libm::fabsf(l.x2 - l.x1) {
+            (l.y1 as f64, (l.y2 - l.y1) as f64)
+        } else {
+            (l.x1 as f64, (l.x2 - l.x1) as f64)
+        };
+        (0..N_ALONG_COARSE).any(|i| {
+            let am = a1 + (i as f64 + 0.5) / N_ALONG_COARSE as f64 * da;
+            libm::fabs(am - libm::floor(am) - 0.5) < 0.02
+        })
+    }
+
     #[test]
     fn axis_filter_matches_a_naive_evaluation_on_a_random_image() {
-        // naive: taps placed by the formulas in floating point, linear interpolation
-        // between the two pixels of the column (row) in f64
         let p = GaborParams::DEFAULT;
         let px = noise_image(987);
         let img = ImageView::new(&px, W, H).unwrap();
-        let at = |x: usize, y: usize| px[y * W + x] as f64;
         let mut checked = 0;
         for t in 0..90 {
             let l = seg(
@@ -907,58 +1009,11 @@ mod tests {
                 0.17 * t as f32,
                 10.0 + (t * 7 % 80) as f32,
             );
-            if AxisFrame::new(&l, &p, W, H).is_none() {
-                continue;
-            }
-            // a station within rounding of a half-integer major coordinate may pick the
-            // other column in the fixed-point walk (white noise: a different pixel)
-            let (a1, da) = if libm::fabsf(l.y2 - l.y1) > libm::fabsf(l.x2 - l.x1) {
-                (l.y1 as f64, (l.y2 - l.y1) as f64)
-            } else {
-                (l.x1 as f64, (l.x2 - l.x1) as f64)
-            };
-            if (0..N_ALONG_COARSE).any(|i| {
-                let am = a1 + (i as f64 + 0.5) / N_ALONG_COARSE as f64 * da;
-                libm::fabs(am - libm::floor(am) - 0.5) < 0.02
-            }) {
+            if !AxisFrame::new(&l, &p, W, H).is_some_and(|f| f.inside) || near_half(&l) {
                 continue;
             }
             checked += 1;
-            let (dx, dy) = ((l.x2 - l.x1) as f64, (l.y2 - l.y1) as f64);
-            let len = libm::sqrt(dx * dx + dy * dy);
-            let step = math::clamp(p.width_per_length * len as f32, p.min_step, p.max_step) as f64;
-            let steep = dy.abs() > dx.abs();
-            let (mut acc, mut norm) = (0.0f64, 0.0f64);
-            for (i, &a) in ALONG_COARSE.iter().enumerate() {
-                let tt = (i as f64 + 0.5) / N_ALONG_COARSE as f64;
-                for (j, &hq) in ACROSS_Q.iter().enumerate() {
-                    let hj = hq as f64 / 4096.0;
-                    let v = (j + 1) as f64 * step;
-                    let mut pair = [0.0f64; 2];
-                    for (k, sign) in [1.0f64, -1.0].into_iter().enumerate() {
-                        pair[k] = if steep {
-                            let row = libm::floor(l.y1 as f64 + tt * dy + 0.5);
-                            let x =
-                                l.x1 as f64 + (row - l.y1 as f64) * dx / dy - sign * v * len / dy;
-                            let xi = libm::floor(x);
-                            let f = x - xi;
-                            let (xi, yi) = (xi as usize, row as usize);
-                            at(xi, yi) + f * (at(xi + 1, yi) - at(xi, yi))
-                        } else {
-                            let col = libm::floor(l.x1 as f64 + tt * dx + 0.5);
-                            let y =
-                                l.y1 as f64 + (col - l.x1 as f64) * dy / dx + sign * v * len / dx;
-                            let yi = libm::floor(y);
-                            let f = y - yi;
-                            let (xi, yi) = (col as usize, yi as usize);
-                            at(xi, yi) + f * (at(xi, yi + 1) - at(xi, yi))
-                        };
-                    }
-                    acc += a as f64 * hj * (pair[0] - pair[1]);
-                    norm += a as f64 * hj;
-                }
-            }
-            let want = (acc / norm / 255.0) as f32;
+            let want = naive_axis(&px, W, H, &l, &p);
             let g = strength_coarse_axis(img, &l, &p);
             // 1/1024 px fixed point on white noise: well under 1e-3 of G
             assert!(math::abs(g - want) < 1e-3, "{t}: {g} vs {want}");
@@ -967,24 +1022,35 @@ mod tests {
     }
 
     #[test]
-    fn axis_filter_falls_back_to_the_coarse_filter_at_the_border() {
+    fn axis_filter_replicates_the_border_for_taps_outside_the_frame() {
         let p = GaborParams::DEFAULT;
         let (w, h) = (64usize, 48usize);
         let px: [u8; 64 * 48] = core::array::from_fn(|i| (i * 37 % 251) as u8);
         let img = ImageView::new(&px, w, h).unwrap();
-        let mut inside = 0;
+        let (mut inside, mut clamped) = (0, 0);
         for k in 0..3000 {
             let th = k as f32 * 0.0137;
             let (cx, cy) = ((k * 7 % 80) as f32 - 8.0, (k * 11 % 60) as f32 - 6.0);
             let l = seg(cx, cy, th, 10.0 + (k % 31) as f32);
             let g = strength_coarse_axis(img, &l, &p);
             assert!(g.is_finite());
-            match AxisFrame::new(&l, &p, w, h) {
-                Some(_) => inside += 1,
-                None => assert_eq!(g.to_bits(), strength_coarse(img, &l, &p).to_bits()),
+            let f = AxisFrame::new(&l, &p, w, h).unwrap();
+            if f.inside {
+                inside += 1;
+                // the clamping walk changes nothing inside the frame
+                let dt = 1.0 / N_ALONG_COARSE as f32;
+                let a = f.response_with::<true>(&px, 0.5 * dt, dt, &ALONG_COARSE);
+                let b = f.response_with::<false>(&px, 0.5 * dt, dt, &ALONG_COARSE);
+                assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "{k}");
+            } else {
+                clamped += 1;
+            }
+            if !near_half(&l) {
+                let want = naive_axis(&px, w, h, &l, &p);
+                assert!(math::abs(g - want) < 1e-3, "{k}: {g} vs {want}");
             }
         }
-        assert!(inside > 100 && inside < 2900, "{inside}");
+        assert!(inside > 100 && clamped > 100, "{inside} {clamped}");
         assert_eq!(
             strength_coarse_axis(img, &Line::new(3.0, 3.0, 3.0, 3.0), &p),
             0.0
@@ -993,6 +1059,39 @@ mod tests {
             strength_coarse_axis(img, &Line::new(f32::NAN, 3.0, 3.0, 3.0), &p),
             0.0
         );
+        // far away: the bilinear filter's clamped path
+        let far = Line::new(1e6, 3.0, 1e6 + 20.0, 5.0);
+        assert!(AxisFrame::new(&far, &p, w, h).is_none());
+        assert_eq!(
+            strength_coarse_axis(img, &far, &p).to_bits(),
+            strength_coarse(img, &far, &p).to_bits()
+        );
+    }
+
+    #[test]
+    fn axis_filter_at_the_border_follows_the_bilinear_filter_on_a_step() {
+        // an edge crossing the whole frame: lines reaching past the frame's ends (as
+        // particles do) read the replicated step, as the bilinear filter's clamped taps do
+        let p = GaborParams::DEFAULT;
+        for &deg in &[0.0f32, 12.0, 33.0, 58.0, 90.0, 125.0, 170.0, 200.0, 300.0] {
+            let th = deg.to_radians();
+            let edge = seg(110.0, 110.0, th, 400.0);
+            let img = step_image(&edge, 20.0, 40.0);
+            let v = ImageView::new(&img, W, H).unwrap();
+            for &(len, shift) in &[(300.0f32, 0.0f32), (260.0, 60.0), (240.0, -75.0)] {
+                let (s, c) = math::sin_cos(th);
+                let l = seg(110.0 + shift * c, 110.0 + shift * s, th, len);
+                let f = AxisFrame::new(&l, &p, W, H).unwrap();
+                assert!(!f.inside, "{deg} {len} {shift}");
+                let g = strength_coarse_axis(v, &l, &p);
+                let gb = strength_coarse(v, &l, &p);
+                // stations past a side of the frame read a clamped row, where both taps of
+                // a pair may land on one pixel: both filters lose that station alike
+                let want = 40.0 / 255.0;
+                assert!(g > 0.5 * want, "{deg}: {g}");
+                assert!(math::abs(g - gb) <= 0.03 * want, "{deg} {len}: {g} vs {gb}");
+            }
+        }
     }
 
     #[test]
