@@ -775,6 +775,12 @@ pub const LENGTH_SWEEP: (&str, &str, &[f64]) = (
     &[2.0, 3.0, 4.0, 6.0, 10.0, 14.0, 20.0, 30.0, 40.0],
 );
 
+/// A sweep beyond the thesis's: Canny's smoothing σ (the thesis's 3 is the default).
+/// At 340x185 a thin cable's two edges and a bar's far end blur together at σ = 3;
+/// the sweep shows what a smaller σ buys in misses and costs in snow.
+pub const SMOOTHING_SWEEP: (&str, &str, &[f64]) =
+    ("smoothing", "detect.sigma", &[1.5, 2.0, 2.5, 3.0, 4.0]);
+
 struct Synthesised {
     clip: Frames,
     background: Frames,
@@ -955,15 +961,19 @@ pub fn report_main(args: ReportArgs) -> CliResult {
         .map_err(CliError)?,
     };
     let input = s.input();
-    md.push_str("## The sweeps of thesis Table 4.1 on `inspection`, and the length floor\n\n");
+    md.push_str(
+        "## The sweeps of thesis Table 4.1 on `inspection`, the length floor and the smoothing\n\n",
+    );
     md.push_str(&format!(
         "{} seeds per value; other parameters at their defaults. The last sweep, \
          `detect.min_length`, is not the thesis's: it is the setting that trades false \
-         negatives against false positives most directly.\n\n",
+         negatives against false positives most directly. The last, `detect.sigma` \
+         (Canny's smoothing), is not the thesis's either: it shows what its σ = 3 costs \
+         at this resolution.\n\n",
         seeds.len()
     ));
     let mut tracker_eers = Vec::new();
-    for (title, param, values) in TABLE_4_1.into_iter().chain([LENGTH_SWEEP]) {
+    for (title, param, values) in TABLE_4_1.into_iter().chain([LENGTH_SWEEP, SMOOTHING_SWEEP]) {
         let r = sweep(&input, param, values, &seeds).map_err(CliError)?;
         let sub = dir.join(format!("sweep_{title}"));
         write_outputs(&r, &sub, &[]).map_err(CliError)?;
