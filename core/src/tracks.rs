@@ -543,21 +543,13 @@ pub fn step_evidence(img: ImageView<'_, u8>, line: &Line, min_step: f32) -> (u64
     // bright-side normal (crate::geometry): n = (−dy, dx)
     let (nx, ny) = (-dy, dx);
     let sp = len / n as f32;
+    let (data, w) = (img.data(), img.width());
+    // nearest pixel of a tap of a station inside the frame: the station's centre lies in
+    // [2.5, w − 3.5] (resp. h) and a tap is at most 2.5·|n| ≤ 2.5 (+ an ulp) from it, so
+    // x + ½ ∈ (0, w) and truncation is the floor, in the frame (no clamping needed)
     let px = |x: f32, y: f32| -> i32 {
-        // nearest pixel; coordinates far outside clamp to the border
-        let xi = math::floor(x + 0.5);
-        let yi = math::floor(y + 0.5);
-        let xi = if xi.is_finite() {
-            math::clamp(xi, -1.0, 1.0e6) as isize
-        } else {
-            0
-        };
-        let yi = if yi.is_finite() {
-            math::clamp(yi, -1.0, 1.0e6) as isize
-        } else {
-            0
-        };
-        i32::from(img.get_clamped(xi, yi))
+        let (xi, yi) = ((x + 0.5) as usize, (y + 0.5) as usize);
+        data.get(yi * w + xi).map_or(0, |&v| i32::from(v))
     };
     let (wf, hf) = (img.width() as f32, img.height() as f32);
     // (d, inside): d = Σ over the two depths of bright − dark; a station whose taps would
@@ -2116,6 +2108,67 @@ mod tests {
         // (stations at x = −39, −37, … 39: those from x = 3 on are inside)
         let (m, n) = step_evidence(img, &Line::new(-40.0, 29.5, 40.0, 29.5), 0.1);
         assert_eq!((m, n), (((1u64 << 19) - 1) << 21, 40), "{m:b}");
+    }
+
+    #[test]
+    fn evidence_equals_a_reference_with_rounded_and_clamped_taps() {
+        // the reference rounds each tap with floor(x + ½) and clamps it into the frame;
+        // step_evidence truncates, which must pick the same pixel for every station it reads
+        let (w, h) = (97usize, 61usize);
+        let mut rng = 12345u32;
+        let mut next = || {
+            rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
+            rng >> 8
+        };
+        let px: heapless::Vec<u8, 6000> = (0..w * h).map(|_| (next() >> 16) as u8).collect();
+        let img = ImageView::new(&px, w, h).unwrap();
+        let reference = |l: &Line, min_step: f32| -> (u64, usize) {
+            let len = l.length();
+            let n = ((len * 0.5) as usize).clamp(1, STATIONS);
+            let (dx, dy) = ((l.x2 - l.x1) / len, (l.y2 - l.y1) / len);
+            let (nx, ny) = (-dy, dx);
+            let sp = len / n as f32;
+            let at = |x: f32, y: f32| -> i32 {
+                let xi = math::floor(x + 0.5) as isize;
+                let yi = math::floor(y + 0.5) as isize;
+                i32::from(img.get_clamped(xi, yi))
+            };
+            let mut mask = 0u64;
+            for i in 0..n {
+                let u = (i as f32 + 0.5) * sp;
+                let (cx, cy) = (l.x1 + u * dx, l.y1 + u * dy);
+                let inside =
+                    (2.5..=w as f32 - 3.5).contains(&cx) && (2.5..=h as f32 - 3.5).contains(&cy);
+                if !inside {
+                    continue;
+                }
+                let d: i32 = [1.5f32, 2.5]
+                    .iter()
+                    .map(|&v| at(cx + v * nx, cy + v * ny) - at(cx - v * nx, cy - v * ny))
+                    .sum();
+                if d as f32 >= min_step * 255.0 * 2.0 {
+                    mask |= 1u64 << i;
+                }
+            }
+            (mask, n)
+        };
+        let mut seen = 0u32;
+        for _ in 0..4000 {
+            let f = |v: u32, m: f32| (v % 100_000) as f32 / 100_000.0 * m;
+            let l = Line::new(
+                f(next(), 130.0) - 15.0,
+                f(next(), 90.0) - 15.0,
+                f(next(), 130.0) - 15.0,
+                f(next(), 90.0) - 15.0,
+            );
+            if l.length() < 2.0 {
+                continue;
+            }
+            let (m, n) = step_evidence(img, &l, 0.05);
+            assert_eq!((m, n), reference(&l, 0.05), "{l:?}");
+            seen += m.count_ones();
+        }
+        assert!(seen > 1000, "{seen}");
     }
 
     #[test]
