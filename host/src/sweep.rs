@@ -965,19 +965,37 @@ pub fn report_main(args: ReportArgs) -> CliResult {
         "## The sweeps of thesis Table 4.1 on `inspection`, the length floor and the smoothing\n\n",
     );
     md.push_str(&format!(
-        "{} seeds per value; other parameters at their defaults. The last sweep, \
+        "{} seeds per value; other parameters at their defaults. The fourth sweep, \
          `detect.min_length`, is not the thesis's: it is the setting that trades false \
-         negatives against false positives most directly. The last, `detect.sigma` \
-         (Canny's smoothing), is not the thesis's either: it shows what its σ = 3 costs \
-         at this resolution.\n\n",
+         negatives against false positives most directly. Nor is the fifth, `detect.sigma` \
+         (Canny's smoothing): it shows what the thesis's σ = 3 costs at this resolution. \
+         The last repeats the length sweep with σ = 2, a setting that is not the \
+         default.\n\n",
         seeds.len()
     ));
+    let mut sharp_base = input.base;
+    crate::config::apply_set(&mut sharp_base, "detect.sigma=2").map_err(CliError)?;
+    let sharp = SweepInput {
+        base: sharp_base,
+        ..input
+    };
     let mut tracker_eers = Vec::new();
-    for (title, param, values) in TABLE_4_1.into_iter().chain([LENGTH_SWEEP, SMOOTHING_SWEEP]) {
-        let r = sweep(&input, param, values, &seeds).map_err(CliError)?;
+    let sweeps = TABLE_4_1
+        .into_iter()
+        .chain([LENGTH_SWEEP, SMOOTHING_SWEEP])
+        .map(|(t, p, v)| (t, p, v, &input, ""))
+        .chain([(
+            "length_sigma2",
+            LENGTH_SWEEP.1,
+            LENGTH_SWEEP.2,
+            &sharp,
+            " with `detect.sigma` = 2",
+        )]);
+    for (title, param, values, input, with) in sweeps {
+        let r = sweep(input, param, values, &seeds).map_err(CliError)?;
         let sub = dir.join(format!("sweep_{title}"));
         write_outputs(&r, &sub, &[]).map_err(CliError)?;
-        md.push_str(&format!("### {title}: `{param}`\n\n"));
+        md.push_str(&format!("### {title}: `{param}`{with}\n\n"));
         md.push_str("| value | detector FN | detector FP | tracker FN | tracker FP | tracker F1 |\n|---|---|---|---|---|---|\n");
         for v in &r.values {
             let d = r
@@ -1013,7 +1031,7 @@ pub fn report_main(args: ReportArgs) -> CliResult {
                 )),
             }
             if *sys == "tracker" {
-                tracker_eers.push((param, *e));
+                tracker_eers.push((param, with, *e));
             }
         }
         md.push_str(&format!(
@@ -1034,15 +1052,18 @@ pub fn report_main(args: ReportArgs) -> CliResult {
             if t.fn_rate < d.fn_rate { "yes" } else { "**no**" }
         ));
     }
-    for (param, e) in tracker_eers {
+    for (param, with, e) in tracker_eers {
+        let verdict = |rate: f64| match (rate <= 0.10, with.is_empty()) {
+            (true, true) => "— met",
+            (false, true) => "— **not met**",
+            // a setting that is not the default does not meet the goal; it shows how far
+            (true, false) => "— below 10%, at a setting that is not the default",
+            (false, false) => "— above 10% even at a setting that is not the default",
+        };
         md.push_str(&format!(
-            "- Tracker equal error rate on `inspection` over `{param}`: {} (goal ≤ 10%; the thesis reached 16% on its real video).\n",
+            "- Tracker equal error rate on `inspection` over `{param}`{with}: {} (goal ≤ 10% at the defaults; the thesis reached 16% on its real video).\n",
             match e {
-                Some(e) => format!(
-                    "{} {}",
-                    pct(e.rate),
-                    if e.rate <= 0.10 { "— met" } else { "— **not met**" }
-                ),
+                Some(e) => format!("{} {}", pct(e.rate), verdict(e.rate)),
                 None => "no crossing over the values swept".into(),
             }
         ));
