@@ -66,7 +66,9 @@
 //!    result does not depend on where trackers sit in the pool.
 //!
 //! The frame's [`Tracks`] are the trackers that passed this frame (a coasting tracker is
-//! alive but not reported), sorted by id. Ids count up from 0 from the pool's creation
+//! alive but not reported), sorted by id, except those whose line lies wholly within
+//! 3 px of the border or outside the frame, where the Gabor filter's taps only see the
+//! clamped border (they live on, unreported). Ids count up from 0 from the pool's creation
 //! or [`reset`](TrackPool::reset) and are never reused while their tracker lives.
 //!
 //! **Randomness.** Tracker `id` draws from its own stream,
@@ -938,6 +940,47 @@ fn stub_beyond<S: EdgeScorer, C: Fn(&Line) -> bool>(
     None
 }
 
+/// How far (px) inside the frame a reported track's line must reach somewhere: the
+/// Gabor filter's across taps at its narrowest (`N_ACROSS` · `min_step` = 3 px). A line
+/// that lies wholly in this band along the border (or outside the frame) is measured only
+/// by taps clamped onto the border, which replicate whatever the border row shows (the
+/// light beam's edge along the top, an edge running out of the frame): such a tracker
+/// lives on (it may come back inside) but is not reported.
+const REPORT_INSET: f32 = 3.0;
+
+/// True when some part of `line` lies at least `inset` px inside a `w`×`h` frame (pixel
+/// centres 0..w−1, 0..h−1): the segment clipped to [inset, w−1−inset]×[inset, h−1−inset]
+/// (Liang–Barsky) is not empty. A line with a non-finite coordinate counts as inside (it is
+/// reported as before; the pool never makes one).
+fn reaches_inside(line: &Line, w: f32, h: f32, inset: f32) -> bool {
+    let (x1, y1, dx, dy) = (line.x1, line.y1, line.x2 - line.x1, line.y2 - line.y1);
+    if !(x1.is_finite() && y1.is_finite() && dx.is_finite() && dy.is_finite()) {
+        return true;
+    }
+    let (lo_x, hi_x, lo_y, hi_y) = (inset, w - 1.0 - inset, inset, h - 1.0 - inset);
+    let (mut t0, mut t1) = (0.0f32, 1.0f32);
+    for (p, q) in [
+        (-dx, x1 - lo_x),
+        (dx, hi_x - x1),
+        (-dy, y1 - lo_y),
+        (dy, hi_y - y1),
+    ] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return false;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    t0 <= t1
+}
+
 /// Step a station of a run beyond an occluder needs, as a fraction of the track's own
 /// strength G (the same edge shows the same contrast there; snow and the clutter of a
 /// crossing seldom do over `stub_length`).
@@ -1370,7 +1413,10 @@ impl TrackPool {
         // the frame's tracks: passed this frame, by id
         for t in self.slots.iter().flatten() {
             // a tracker started beyond an occluder is reported once confirmed
-            if t.visible && !(t.short && t.hits < params.confirm) {
+            if t.visible
+                && !(t.short && t.hits < params.confirm)
+                && reaches_inside(&t.line, wf, hf, REPORT_INSET)
+            {
                 let _ = out.push(Track {
                     id: t.id,
                     line: t.line,
@@ -1480,6 +1526,35 @@ mod tests {
     }
 
     const EDGE: Line = Line::new(100.0, 80.0, 200.0, 80.0);
+
+    #[test]
+    fn a_track_lying_in_the_border_band_is_kept_but_not_reported() {
+        // one edge along the top border (1.5 px inside: the Gabor's across taps leave the
+        // frame), one crossing the left border, one well inside
+        let top = Line::new(100.0, 1.5, 200.0, 1.5);
+        let across = Line::new(-20.0, 60.0, 40.0, 60.0);
+        let inner = Line::new(100.0, 100.0, 200.0, 100.0);
+        let w = World::new(&[(top, 0.2), (across, 0.2), (inner, 0.2)]);
+        let mut pool = TrackPool::new();
+        let mut out = Tracks::new();
+        let p = TrackParams::DEFAULT;
+        let dets = [det(top, 0.2), det(across, 0.2), det(inner, 0.2)];
+        let c = pool.step(&w, &still(), &dets, &p, 1, &mut out);
+        // three trackers live; the one in the band is not among the frame's tracks
+        assert_eq!((c.spawned, pool.len()), (3, 3));
+        assert_eq!(out.len(), 2, "{out:?}");
+        assert!(out.iter().all(|t| t.line.centre().1 > 10.0), "{out:?}");
+        // the rule itself: some part at least 3 px inside the frame
+        let inside = |l: Line| reaches_inside(&l, 340.0, 185.0, REPORT_INSET);
+        assert!(!inside(top));
+        assert!(inside(across) && inside(inner));
+        assert!(inside(Line::new(3.0, 3.0, 3.0, 3.0)));
+        assert!(!inside(Line::new(2.9, 50.0, 2.9, 150.0)));
+        assert!(!inside(Line::new(336.5, -40.0, 336.5, 300.0)));
+        assert!(inside(Line::new(336.0, -40.0, 336.0, 300.0)));
+        assert!(!inside(Line::new(-50.0, -10.0, 400.0, -10.0)));
+        assert!(inside(Line::new(f32::NAN, 1.0, 2.0, 3.0)));
+    }
 
     #[test]
     fn detection_spawns_a_track_with_a_stable_id_and_growing_age() {
