@@ -5,10 +5,15 @@
 //! Steps (each a fixed number of passes over the frame):
 //!
 //! 1. **Smooth** with a Gaussian of standard deviation σ (thesis: 3), truncated at
-//!    r = ⌊4σ + ½⌋ pixels, separable (vertical pass from the u8 frame into f32, then
-//!    horizontal in place). Outside the frame the image counts as missing: the kernel
-//!    is renormalised over the pixels inside (scikit-image's `mode='constant'` with its
-//!    bleed-over correction), so borders are neither darkened nor mirrored.
+//!    r = ⌊4σ + ½⌋ pixels, separable: the vertical pass from the u8 frame in integers
+//!    (taps of 15–17 fraction bits, symmetric pairs folded, i16 × i16 products summed
+//!    exactly in i32, one conversion to f32), then the horizontal pass in f32 (see
+//!    [`smooth`]). Outside the frame the image counts as missing: the kernel is
+//!    renormalised over the pixels inside (scikit-image's `mode='constant'` with its
+//!    bleed-over correction), so borders are neither darkened nor mirrored; the
+//!    vertical taps inside sum to exactly 2ˢ, so a flat frame stays flat. Integer sums
+//!    are exact in any order, so the host's SSE2 path (two taps per `pmaddwd`) and
+//!    the Cortex-M7's portable one give the same bits.
 //! 2. **Gradient** by the 3x3 Sobel operator on the smoothed image (border pixels
 //!    replicate their neighbour, as `scipy.ndimage.sobel`'s `reflect` mode does one pixel
 //!    out). Magnitudes are in Sobel units of the 0..255 image (an ideal step of
@@ -36,8 +41,8 @@
 //! **Half-resolution grid** (`decimate` = 2, not the default). A σ = 3 Gaussian passes
 //! about 10⁻⁵ at 0.25 cycles/px, so the smoothed image is sampled at every second pixel
 //! with nothing lost: the horizontal pass computes only the even columns, the vertical
-//! pass only the even rows (the same values as the full pass there, one sample past an
-//! even-sized frame), 3/8 of the multiply-adds. The gradient (a 7-tap derivative from
+//! pass only the even rows (in f32: the values of the float full pass the integer one
+//! replaced, one sample past an even-sized frame), 3/8 of the multiply-adds. The gradient (a 7-tap derivative from
 //! quintic interpolation, in the Sobel's units: see [`gradient_half`]), the suppression,
 //! the thresholds and the hysteresis then run on a quarter of the pixels; the
 //! suppression also fits a parabola across each maximum and rounds its vertex to a
@@ -57,15 +62,23 @@
 //! small histograms follow. See [`scratch_words`].
 //!
 //! **Cost.** For σ = 3 at 340x185 (x86-64, SSE2, `valgrind --tool=callgrind`, see
-//! `docs/detector.md`): smoothing 71 instructions per pixel (2·13 multiply-adds, four
-//! taps per pass over a 64-column chunk), the gradient with the suppression and the
-//! threshold histogram 78, the threshold select 8, the hysteresis 17. On the half grid
-//! the whole Canny costs about half as many instructions (`docs/detector.md`). Work is
-//! bounded by the frame size whatever it holds.
+//! `docs/detector.md`): smoothing 46 instructions per pixel (was 71 with both passes in
+//! f32): the integer vertical pass 17 (13 tap pairs, two per `pmaddwd` on 8 columns),
+//! the f32 horizontal pass 29 (four taps per pass over a 64-column chunk); the
+//! gradient with the suppression and the threshold histogram 78, the threshold select
+//! 8, the hysteresis 17. On the half grid the whole Canny costs about half as many
+//! instructions (`docs/detector.md`). Work is bounded by the frame size whatever it
+//! holds.
 //!
 //! **Accuracy.** Agrees with `skimage.feature.canny(sigma=3, low, high)` on real frames
 //! (fixtures in `fixtures/canny/`, checked by `tests/tests/canny_fixture.rs`): ≥ 97% of
-//! each map's edge pixels have one of the other's within 1 px.
+//! each map's edge pixels have one of the other's within 1 px (100% both ways on all
+//! four fixtures, with the integer vertical pass as with the float one). The smoothed
+//! image is within [`smooth_error_bound`] of the exact float smoothing (0.0094 gray
+//! levels for σ = 3 at 185 rows: the 17-bit taps' rounding; the unit test sees 0.003).
+//! Both passes in integers (the vertical sums rounded to 6 fraction bits for the i16
+//! horizontal pass, 2.7 M instructions instead of 2.9 M) was tried: its rounding
+//! noise flipped weak chains on the dim fixture (ours covered 94.0%, bar 97%).
 
 use crate::math;
 
@@ -214,6 +227,8 @@ pub const fn scratch_words(w: usize, h: usize) -> usize {
     let grad = 5 * w + 512;
     let b = if ring > row { ring } else { row };
     let b = if grad > b { grad } else { b };
+    let sm = smooth_words(w, h);
+    let b = if sm > b { sm } else { b };
     let full = n + if b > half { b } else { half };
     let dec = half_scratch_words(w, h);
     if dec > full {
@@ -247,10 +262,12 @@ fn f(v: u32) -> f32 {
     f32::from_bits(v)
 }
 
-/// Step 1: the smoothed image as f32 bits in `a[..w*h]`; `b` holds the padded row, then
-/// the ring of the last r + 1 rows of the in-place vertical pass.
-#[inline(never)]
-fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u32]) {
+/// The float smoothing the integer [`smooth`] replaced (the reference of its tests, and
+/// what [`smooth_half`] equals at its samples): the smoothed image as f32 bits in
+/// `a[..w*h]`; `b` holds the padded row, then the ring of the last r + 1 rows of the
+/// in-place vertical pass.
+#[cfg(test)]
+fn smooth_f32(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u32]) {
     let (k, r) = kernel(sigma);
     let n = w * h;
     let (Some(a), Some(img)) = (a.get_mut(..n), img.get(..n)) else {
@@ -383,6 +400,442 @@ fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u3
             }
         }
     }
+}
+
+/// Most fraction bits of the integer taps (at the border rows the i16 taps allow no
+/// more for any σ ≤ 4.9); sums of 255·2¹⁷ fit an i32 many times over.
+const QBITS_MAX: u32 = 17;
+/// Fewest fraction bits of the integer taps.
+const QBITS_MIN: u32 = 8;
+
+/// The integer taps of the vertical pass at row x of n, with s fraction bits:
+/// q[d] = round(k[d]·2ˢ / inside) for d = 1..=r, where inside is the weight of k's taps
+/// that land in [0, n) (see [`weight_inside`]), and the centre q[0] = 2ˢ minus the other
+/// taps inside, so the taps inside sum to 2ˢ exactly (a flat image stays flat).
+fn qtaps(k: &[f32; R_MAX + 1], r: usize, s: u32, x: usize, n: usize) -> [i32; R_MAX + 1] {
+    let scale = (1u32 << s) as f32 / weight_inside(k, r, x, n);
+    let mut q = [0i32; R_MAX + 1];
+    let mut side = 0i32;
+    for (d, (v, &kd)) in q.iter_mut().zip(k.iter()).enumerate().take(r + 1).skip(1) {
+        // kd·scale ≤ 2ˢ, so the cast cannot saturate
+        *v = (kd * scale + 0.5) as i32;
+        side += *v * ((x >= d) as i32 + (x + d < n) as i32);
+    }
+    q[0] = (1i32 << s) - side;
+    q
+}
+
+/// `q` as i16 (every tap must fit, see [`qbits`]).
+fn q16(q: &[i32; R_MAX + 1]) -> [i16; R_MAX + 1] {
+    let mut o = [0i16; R_MAX + 1];
+    for (o, &v) in o.iter_mut().zip(q.iter()) {
+        *o = v.clamp(0, i16::MAX as i32) as i16;
+    }
+    o
+}
+
+/// The most fraction bits (at most [`QBITS_MAX`], at least [`QBITS_MIN`]) for which
+/// every tap of [`qtaps`] fits an i16 at every sample of an n-sample pass: the
+/// renormalised taps are largest where the least weight is inside, within r of the
+/// ends (the others equal the taps at x = r of a 2r + 1 pass, also checked).
+fn qbits(k: &[f32; R_MAX + 1], r: usize, n: usize) -> u32 {
+    let fits = |q: [i32; R_MAX + 1]| q.iter().all(|&v| (0..=i16::MAX as i32).contains(&v));
+    let mut s = QBITS_MAX;
+    while s > QBITS_MIN
+        && !((0..(r + 1).min(n)).all(|x| fits(qtaps(k, r, s, x, n)))
+            && fits(qtaps(k, r, s, r, 2 * r + 1)))
+    {
+        s -= 1;
+    }
+    s
+}
+
+/// The words `v` as twice as many i16 (native byte order).
+#[allow(unsafe_code)]
+fn as_i16(v: &mut [u32]) -> &mut [i16] {
+    let n = v.len() * 2;
+    // SAFETY: the pointer comes from a live `&mut [u32]`, so it is non-null and aligned
+    // to 4, a multiple of i16's alignment 2; the n = 2·len i16 cover exactly the
+    // len·4 bytes of that slice, inside one allocation (and at most isize::MAX bytes,
+    // as the slice is); every u32 is initialised and every bit pattern is a valid i16,
+    // so all n elements are initialised, valid values; the result borrows `v`
+    // mutably for its whole lifetime (the signature ties them), so nothing else can
+    // read or write those bytes meanwhile.
+    unsafe { core::slice::from_raw_parts_mut(v.as_mut_ptr().cast::<i16>(), n) }
+}
+
+/// Lanes of the integer passes' blocks (one SSE2 register of i16; the accumulators
+/// stay in registers through all the taps).
+const LANES: usize = 8;
+/// i16 of a vertical block's window: 2·[`R_MAX`] + 1 rows of [`LANES`] columns.
+#[cfg(target_arch = "x86_64")]
+const VWIN: usize = (2 * R_MAX + 1) * LANES;
+
+/// The start of each block of [`LANES`] samples covering 0..n (n ≥ LANES): the last
+/// block overlaps the one before rather than running short (its samples get the same
+/// values twice).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn blocks(n: usize) -> impl Iterator<Item = usize> {
+    let last = n.saturating_sub(LANES);
+    (0..n.div_ceil(LANES)).map(move |b| (b * LANES).min(last))
+}
+
+/// One block of the vertical pass with SSE2 (part of every x86-64 target):
+/// Σ_d q[d]·(lo_d[i] + hi_d[i]) + q[0]·c[i] for the [`LANES`] columns, two taps per
+/// `pmaddwd` (the folded rows of taps d and d + 1 interleaved against the pair
+/// (q[d], q[d + 1])), summed in i32: exact (sums ≤ 255·2ˢ), so the same integers as
+/// [`vertical_rows`]. `win[c0 ± d·st ..][..LANES]` are tap d's samples; R (a
+/// compile-time radius ≥ r, the taps beyond r being 0) fixes every offset.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[inline(always)]
+fn block_sse2<const R: usize, const N: usize>(
+    q: &[i16; R_MAX + 1],
+    win: &[i16; N],
+    c0: usize,
+    st: usize,
+) -> [i32; LANES] {
+    use core::arch::x86_64::{
+        __m128i, _mm_add_epi16, _mm_add_epi32, _mm_loadu_si128, _mm_madd_epi16, _mm_set1_epi32,
+        _mm_setzero_si128, _mm_storeu_si128, _mm_unpackhi_epi16, _mm_unpacklo_epi16,
+    };
+    // SAFETY (every block below): the SSE2 intrinsics' one precondition is a CPU with
+    // SSE2, which every x86-64 target has (it is in the x86-64 baseline, and this
+    // function only exists for x86-64); the loads and stores are unaligned ones on
+    // slices of exactly their 16 bytes, as each says.
+    let ld = |o: usize| -> __m128i {
+        match win.get(o..o + LANES) {
+            // `s` holds LANES = 8 i16, the 16 bytes `_mm_loadu_si128` reads
+            Some(s) => unsafe { _mm_loadu_si128(s.as_ptr().cast()) },
+            None => unsafe { _mm_setzero_si128() },
+        }
+    };
+    // tap d's samples, folded (d ≤ R ≤ R_MAX and c0 = R_MAX·st, so c0 − d·st ≥ 0)
+    let fold = |d: usize| -> __m128i {
+        if d == 0 {
+            ld(c0)
+        } else if d <= R {
+            unsafe { _mm_add_epi16(ld(c0 - d * st), ld(c0 + d * st)) }
+        } else {
+            unsafe { _mm_setzero_si128() }
+        }
+    };
+    let tap = |d: usize| q.get(d).copied().unwrap_or(0) as u16 as u32;
+    let (mut lo, mut hi) = unsafe { (_mm_setzero_si128(), _mm_setzero_si128()) };
+    let mut d = 0;
+    while d <= R {
+        let (a, b) = (fold(d), fold(d + 1));
+        let qp = (tap(d) | (tap(d + 1) << 16)) as i32;
+        unsafe {
+            let qp = _mm_set1_epi32(qp);
+            lo = _mm_add_epi32(lo, _mm_madd_epi16(_mm_unpacklo_epi16(a, b), qp));
+            hi = _mm_add_epi32(hi, _mm_madd_epi16(_mm_unpackhi_epi16(a, b), qp));
+        }
+        d += 2;
+    }
+    let mut out = [0i32; LANES];
+    let (o0, o1) = out.split_at_mut(LANES / 2);
+    // `o0` and `o1` hold 4 i32 each, the 16 bytes each store writes
+    unsafe {
+        _mm_storeu_si128(o0.as_mut_ptr().cast(), lo);
+        _mm_storeu_si128(o1.as_mut_ptr().cast(), hi);
+    }
+    out
+}
+
+/// Step 1: the smoothed image as f32 bits in `a[..w*h]`; `b` holds a padded f32 row,
+/// the vertical pass's column strip and the border rows' taps ([`smooth_words`]).
+///
+/// The vertical pass is in integers: taps of s_v fraction bits (15–17 for σ ≤ 4.9; the
+/// border rows' taps renormalised, [`qtaps`]) on the u8 rows, symmetric pairs folded,
+/// i16 × i16 products summed exactly in i32 (on x86-64 two taps per `pmaddwd` over
+/// strips of [`LANES`] columns, [`block_sse2`]; elsewhere [`vertical_rows`], the same
+/// sums), each sum times 2^−s_v into f32. The horizontal pass is the f32 one of
+/// before ([`horizontal_f32`]). Against the exact smoothing with the float kernel the
+/// error is at most [`smooth_error_bound`].
+#[inline(never)]
+fn smooth(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut [u32]) {
+    let (k, r) = kernel(sigma);
+    let n = w * h;
+    let (Some(a), Some(img)) = (a.get_mut(..n), img.get(..n)) else {
+        return;
+    };
+    let Some(b) = b.get_mut(..smooth_words(w, h)) else {
+        return;
+    };
+    let (pad, b) = b.split_at_mut(w + 2 * R_MAX);
+    let b = as_i16(b);
+    let (ktab, strip) = b.split_at_mut((R_MAX + 1) * (R_MAX + 1));
+    let sv = qbits(&k, r, h);
+    // taps of rows e < r from either end (row h − 1 − e has row e's), then the interior
+    for (e, t) in ktab.chunks_exact_mut(R_MAX + 1).enumerate().take(r + 1) {
+        let q = if e < r {
+            qtaps(&k, r, sv, e, h)
+        } else {
+            qtaps(&k, r, sv, r, 2 * r + 1)
+        };
+        t.copy_from_slice(&q16(&q));
+    }
+    let ktab: &[i16] = ktab;
+    let vscale = 1.0 / (1u32 << sv) as f32;
+    #[cfg(target_arch = "x86_64")]
+    if w >= LANES {
+        // the radius rounded up to a multiple of 4 (σ = 3: r = 12 exactly)
+        match r.div_ceil(4) {
+            0 | 1 => vertical_sse2::<4>(img, w, h, r, ktab, vscale, a, strip),
+            2 => vertical_sse2::<8>(img, w, h, r, ktab, vscale, a, strip),
+            3 => vertical_sse2::<12>(img, w, h, r, ktab, vscale, a, strip),
+            4 => vertical_sse2::<16>(img, w, h, r, ktab, vscale, a, strip),
+            _ => vertical_sse2::<20>(img, w, h, r, ktab, vscale, a, strip),
+        }
+        horizontal_f32(a, w, &k, r, pad);
+        return;
+    }
+    let _ = strip;
+    vertical_rows(img, w, h, r, ktab, vscale, a);
+    horizontal_f32(a, w, &k, r, pad);
+}
+
+/// u32 words of [`smooth`]'s scratch: a padded f32 row, then as i16 the border rows'
+/// taps and the column strip of [`vertical_sse2`].
+const fn smooth_words(w: usize, h: usize) -> usize {
+    w + 2 * R_MAX + ((R_MAX + 1) * (R_MAX + 1) + (h + 2 * R_MAX) * LANES).div_ceil(2)
+}
+
+/// The taps of row y of h: `ktab`'s row min(y, h − 1 − y, r).
+#[inline(always)]
+fn row_taps(ktab: &[i16], y: usize, h: usize, r: usize) -> Option<&[i16; R_MAX + 1]> {
+    let e = y.min(h - 1 - y).min(r);
+    ktab.get(e * (R_MAX + 1)..(e + 1) * (R_MAX + 1))
+        .and_then(|t| <&[i16; R_MAX + 1]>::try_from(t).ok())
+}
+
+/// The integer vertical pass with SSE2 (w ≥ [`LANES`]): each strip of [`LANES`] columns
+/// is copied as i16 with [`R_MAX`] zero rows above and below (rows outside the frame
+/// add nothing; their weight is in the border rows' taps), and every output row's
+/// block is a fixed window of it.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn vertical_sse2<const R: usize>(
+    img: &[u8],
+    w: usize,
+    h: usize,
+    r: usize,
+    ktab: &[i16],
+    vscale: f32,
+    a: &mut [u32],
+    strip: &mut [i16],
+) {
+    let Some(strip) = strip.get_mut(..(h + 2 * R_MAX) * LANES) else {
+        return;
+    };
+    strip.iter_mut().for_each(|p| *p = 0);
+    for x0 in blocks(w) {
+        for (dst, src) in strip
+            .chunks_exact_mut(LANES)
+            .skip(R_MAX)
+            .zip(img.chunks_exact(w))
+        {
+            if let Some(s) = src.get(x0..x0 + LANES) {
+                for (d, &s) in dst.iter_mut().zip(s) {
+                    *d = s as i16;
+                }
+            }
+        }
+        let strip: &[i16] = strip;
+        for (y, row) in a.chunks_exact_mut(w).enumerate() {
+            let (Some(q), Some(win)) = (
+                row_taps(ktab, y, h, r),
+                strip
+                    .get(y * LANES..y * LANES + VWIN)
+                    .and_then(|s| <&[i16; VWIN]>::try_from(s).ok()),
+            ) else {
+                return;
+            };
+            let acc = block_sse2::<R, VWIN>(q, win, R_MAX * LANES, LANES);
+            if let Some(o) = row.get_mut(x0..x0 + LANES) {
+                for (o, &v) in o.iter_mut().zip(acc.iter()) {
+                    *o = (v as f32 * vscale).to_bits();
+                }
+            }
+        }
+    }
+}
+
+/// The integer vertical pass row by row, four taps per pass over a chunk of
+/// [`CH`] columns: the same sums as [`vertical_sse2`] (integer sums are exact in
+/// any order).
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+#[inline(never)]
+fn vertical_rows(
+    img: &[u8],
+    w: usize,
+    h: usize,
+    r: usize,
+    ktab: &[i16],
+    vscale: f32,
+    a: &mut [u32],
+) {
+    let mut acc = [0i32; CH];
+    let row = |yy: usize, x0: usize, m: usize| img.get(yy * w + x0..yy * w + x0 + m);
+    for (y, dst) in a.chunks_exact_mut(w).enumerate() {
+        let Some(q) = row_taps(ktab, y, h, r) else {
+            return;
+        };
+        for (ci, out) in dst.chunks_mut(CH).enumerate() {
+            let x0 = ci * CH;
+            let m = out.len();
+            let acc = &mut acc[..m];
+            for (a, &c) in acc.iter_mut().zip(row(y, x0, m).unwrap_or(&[])) {
+                *a = q[0] as i32 * c as i32;
+            }
+            let mut d = 1;
+            if y >= r && y + r < h {
+                while d + 3 <= r {
+                    let up = |j: usize| row(y - d - j, x0, m).unwrap_or(&[]);
+                    let dn = |j: usize| row(y + d + j, x0, m).unwrap_or(&[]);
+                    let (u0, u1, u2, u3) = (up(0), up(1), up(2), up(3));
+                    let (d0, d1, d2, d3) = (dn(0), dn(1), dn(2), dn(3));
+                    let qd = |j: usize| q.get(d + j).copied().unwrap_or(0) as i32;
+                    let (q0, q1, q2, q3) = (qd(0), qd(1), qd(2), qd(3));
+                    let ok = [u0, u1, u2, u3, d0, d1, d2, d3]
+                        .iter()
+                        .all(|s| s.len() >= m);
+                    if ok {
+                        let p = u0.iter().zip(d0).zip(u1.iter().zip(d1));
+                        let p = p.zip(u2.iter().zip(d2).zip(u3.iter().zip(d3)));
+                        for (a, (((&a0, &b0), (&a1, &b1)), ((&a2, &b2), (&a3, &b3)))) in
+                            acc.iter_mut().zip(p)
+                        {
+                            *a += q0 * (a0 as i32 + b0 as i32)
+                                + q1 * (a1 as i32 + b1 as i32)
+                                + q2 * (a2 as i32 + b2 as i32)
+                                + q3 * (a3 as i32 + b3 as i32);
+                        }
+                    }
+                    d += 4;
+                }
+            }
+            for (d, &qd) in q.iter().enumerate().take(r + 1).skip(d) {
+                let qd = qd as i32;
+                let up = if y >= d { row(y - d, x0, m) } else { None };
+                let dn = if y + d < h { row(y + d, x0, m) } else { None };
+                match (up, dn) {
+                    (Some(u), Some(v)) => {
+                        for ((a, &p), &s) in acc.iter_mut().zip(u).zip(v) {
+                            *a += qd * (p as i32 + s as i32);
+                        }
+                    }
+                    (Some(u), None) | (None, Some(u)) => {
+                        for (a, &p) in acc.iter_mut().zip(u) {
+                            *a += qd * p as i32;
+                        }
+                    }
+                    (None, None) => {}
+                }
+            }
+            for (o, &v) in out.iter_mut().zip(acc.iter()) {
+                *o = (v as f32 * vscale).to_bits();
+            }
+        }
+    }
+}
+
+/// The f32 horizontal pass of [`smooth`], in place on the rows of `a` through the
+/// zero-padded row `pad` (w + 2r words), with the border columns renormalised.
+fn horizontal_f32(a: &mut [u32], w: usize, k: &[f32; R_MAX + 1], r: usize, pad: &mut [u32]) {
+    let Some(pad) = pad.get_mut(..w + 2 * r) else {
+        return;
+    };
+    // 1 / (weight inside) for the first r columns (the last r mirror them)
+    let mut colscale = [1.0f32; R_MAX];
+    for (x, c) in colscale.iter_mut().enumerate().take(r.min(w)) {
+        *c = 1.0 / weight_inside(k, r, x, w);
+    }
+    pad.iter_mut().for_each(|p| *p = 0);
+    let mut acc = [0.0f32; CH];
+    for dst in a.chunks_exact_mut(w) {
+        if let Some(mid) = pad.get_mut(r..r + w) {
+            mid.copy_from_slice(dst);
+        }
+        let pad: &[u32] = pad;
+        for (ci, out) in dst.chunks_mut(CH).enumerate() {
+            let x0 = ci * CH;
+            let m = out.len();
+            let acc = &mut acc[..m];
+            let centre = pad.get(r + x0..r + x0 + m).unwrap_or(&[]);
+            for (a, &c) in acc.iter_mut().zip(centre) {
+                *a = k[0] * f(c);
+            }
+            // taps 4 at a time (the same additions in the same order as one at a time)
+            let mut d = 1;
+            while d + 3 <= r {
+                let lo = |j: usize| win(pad, r + x0 - d - j, m);
+                let hi = |j: usize| win(pad, r + x0 + d + j, m);
+                let kd = k.get(d..d + 4).unwrap_or(&[0.0; 4]);
+                taps4(
+                    acc,
+                    kd,
+                    [lo(0), lo(1), lo(2), lo(3)],
+                    [hi(0), hi(1), hi(2), hi(3)],
+                );
+                d += 4;
+            }
+            for (d, &kd) in k.iter().enumerate().take(r + 1).skip(d) {
+                let lo = pad.get(r + x0 - d..r + x0 - d + m).unwrap_or(&[]);
+                let hi = pad.get(r + x0 + d..r + x0 + d + m).unwrap_or(&[]);
+                for ((a, &l), &h) in acc.iter_mut().zip(lo).zip(hi) {
+                    *a += kd * (f(l) + f(h));
+                }
+            }
+            for (o, &v) in out.iter_mut().zip(acc.iter()) {
+                *o = v.to_bits();
+            }
+        }
+        // renormalise the border columns; column x and column w − 1 − x share a scale,
+        // and each is scaled once even when the frame is narrower than 2r
+        for x in (0..r.min(w)).chain(r.max(w.saturating_sub(r))..w) {
+            let sc = colscale.get(x.min(w - 1 - x)).copied().unwrap_or(1.0);
+            if let Some(o) = dst.get_mut(x) {
+                *o = (f(*o) * sc).to_bits();
+            }
+        }
+    }
+}
+
+/// A bound on |[`smooth`] − the exact normalised smoothing with the float kernel| at
+/// every pixel (gray levels), for σ and an n_y-row frame. With e the vertical integer
+/// taps' deviations from the renormalised float taps (qᵢ/2ˢ − kᵢ/inside, summing to 0
+/// over the taps inside), the vertical pass is off by Σ eᵢ·vᵢ = Σ eᵢ·(vᵢ − 127.5) ≤
+/// 127.5·Σ|eᵢ| for values in [0, 255], exactly computed otherwise (integers), then
+/// rounded once to f32 (relative 2⁻²⁴); the horizontal f32 pass (weights summing to 1)
+/// passes that on and adds its own rounding: 2r + 1 products and as many sums of values
+/// ≤ 255 (the taps themselves f32-rounded), each off by at most 2⁻²⁴ of 255 per
+/// operation, and the border scale once more: (4r + 6)·255·2⁻²⁴ in all.
+#[cfg(test)]
+fn smooth_error_bound(sigma: f32, ny: usize) -> f64 {
+    let (k, r) = kernel(sigma);
+    let s = qbits(&k, r, ny);
+    let ev = (0..ny)
+        .map(|y| {
+            let q = qtaps(&k, r, s, y, ny);
+            let wi = weight_inside(&k, r, y, ny) as f64;
+            (0..=r)
+                .map(|d| {
+                    let sides = if d == 0 {
+                        1
+                    } else {
+                        (y >= d) as i32 + (y + d < ny) as i32
+                    };
+                    let de = (q[d] as f64 / (1u64 << s) as f64 - k[d] as f64 / wi).abs();
+                    sides as f64 * de
+                })
+                .sum::<f64>()
+        })
+        .fold(0.0, f64::max);
+    127.5 * ev + (4 * r + 7) as f64 * 255.0 / 16_777_216.0
 }
 
 /// One tap of a symmetric pass: `acc[i] += kd·(up[i] + dn[i])`, or `kd·up[i]` /
@@ -1522,7 +1975,7 @@ mod tests {
         }
         let mut words = [0u32; scratch_words(W, H)];
         let (a, b) = words.split_at_mut(W * H);
-        smooth(&img, W, H, 2.5, a, b);
+        smooth_f32(&img, W, H, 2.5, a, b);
         let (k, r) = kernel(2.5);
         let r = r as isize;
         for &(x, y) in &[
@@ -1551,6 +2004,136 @@ mod tests {
                 "({x},{y}) {got} vs {}",
                 num / den
             );
+        }
+    }
+
+    /// The exact normalised smoothing of `img` (w×h) with the float kernel, in f64,
+    /// separably (the 2-D normalised convolution factorises), into `out`.
+    fn smooth_exact(img: &[u8], w: usize, h: usize, sigma: f32, out: &mut [f64]) {
+        let (k, r) = kernel(sigma);
+        let mut tmp = [0.0f64; W * H];
+        let pass = |get: &dyn Fn(usize) -> f64, i: usize, n: usize| -> f64 {
+            let (mut num, mut den) = (0.0f64, 0.0f64);
+            for (d, &kd) in k.iter().enumerate().take(r + 1) {
+                for j in [i.checked_sub(d), (d > 0).then_some(i + d)]
+                    .into_iter()
+                    .flatten()
+                {
+                    if j < n {
+                        num += kd as f64 * get(j);
+                        den += kd as f64;
+                    }
+                }
+            }
+            num / den
+        };
+        for y in 0..h {
+            for x in 0..w {
+                tmp[y * w + x] = pass(&|j| img[j * w + x] as f64, y, h);
+            }
+        }
+        for y in 0..h {
+            for x in 0..w {
+                out[y * w + x] = pass(&|j| tmp[y * w + j], x, w);
+            }
+        }
+    }
+
+    #[test]
+    fn integer_smoothing_is_within_its_proven_bound_of_the_float_reference() {
+        // the bound at the default σ and frame, from the taps alone
+        let b3 = smooth_error_bound(3.0, 185);
+        assert!(b3 < 0.01, "σ 3 at 340x185: bound {b3}");
+        let mut s = 5u32;
+        let mut img = [0u8; W * H];
+        for (i, v) in img.iter_mut().enumerate() {
+            s = s.wrapping_mul(1103515245).wrapping_add(12345);
+            // noise, and large regions at 0 and 255 (the extremes the bound assumes)
+            *v = match (i % W) / 16 {
+                0 => (s >> 24) as u8,
+                1 => 255,
+                2 => 0,
+                _ => (s >> 31) as u8 * 255,
+            };
+        }
+        for (w, h, sigma) in [
+            (W, H, 3.0f32),
+            (W - 1, H - 3, 2.5),
+            (W, H, 4.9),
+            (W, H, 1.0),
+            (W, H, 0.3),
+            (10, 30, 3.0),
+            (30, 10, 3.0),
+            (5, 30, 3.0),
+            (W, 4, 2.0),
+        ] {
+            let img = &img[..w * h];
+            let mut words = [0u32; scratch_words(W, H)];
+            let (a, b) = words.split_at_mut(w * h);
+            smooth(img, w, h, sigma, a, b);
+            let mut want = [0.0f64; W * H];
+            smooth_exact(img, w, h, sigma, &mut want);
+            let bound = smooth_error_bound(sigma, h);
+            let mut worst = 0.0f64;
+            for (&g, &e) in a.iter().zip(want.iter()) {
+                worst = worst.max((f32::from_bits(g) as f64 - e).abs());
+            }
+            assert!(
+                worst <= bound,
+                "{w}x{h} σ {sigma}: error {worst} above the bound {bound}"
+            );
+            // and the bound is not vacuous
+            assert!(bound < 0.02, "{w}x{h} σ {sigma}: bound {bound}");
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn sse2_vertical_pass_equals_the_portable_one() {
+        // the Cortex-M7 runs `vertical_rows`, the host `vertical_sse2`: the same sums
+        let mut s = 9u32;
+        let mut img = [0u8; W * H];
+        for (i, v) in img.iter_mut().enumerate() {
+            s = s.wrapping_mul(1103515245).wrapping_add(12345);
+            *v = if i % 7 == 0 { 255 } else { (s >> 24) as u8 };
+        }
+        for (w, h, sigma) in [
+            (W, H, 3.0f32),
+            (W - 3, H - 5, 2.5),
+            (9, H, 4.9),
+            (W, 7, 1.0),
+        ] {
+            let img = &img[..w * h];
+            let (k, r) = kernel(sigma);
+            let sv = qbits(&k, r, h);
+            let mut ktab = [0i16; (R_MAX + 1) * (R_MAX + 1)];
+            for (e, t) in ktab.chunks_exact_mut(R_MAX + 1).enumerate().take(r + 1) {
+                let q = if e < r {
+                    qtaps(&k, r, sv, e, h)
+                } else {
+                    qtaps(&k, r, sv, r, 2 * r + 1)
+                };
+                t.copy_from_slice(&q16(&q));
+            }
+            let vs = 1.0 / (1u32 << sv) as f32;
+            let mut want = [0u32; W * H];
+            vertical_rows(img, w, h, r, &ktab, vs, &mut want[..w * h]);
+            let mut got = [0u32; W * H];
+            let g = &mut got[..w * h];
+            let mut strip = [0i16; (H + 2 * R_MAX) * LANES];
+            match r.div_ceil(4) {
+                0 | 1 => vertical_sse2::<4>(img, w, h, r, &ktab, vs, g, &mut strip),
+                2 => vertical_sse2::<8>(img, w, h, r, &ktab, vs, g, &mut strip),
+                3 => vertical_sse2::<12>(img, w, h, r, &ktab, vs, g, &mut strip),
+                4 => vertical_sse2::<16>(img, w, h, r, &ktab, vs, g, &mut strip),
+                _ => vertical_sse2::<20>(img, w, h, r, &ktab, vs, g, &mut strip),
+            }
+            let diff = got[..w * h]
+                .iter()
+                .zip(&want[..w * h])
+                .position(|(a, b)| a != b);
+            assert_eq!(diff, None, "{w}x{h} σ {sigma}: first difference");
+            assert!(want[..w * h].iter().all(|&v| f32::from_bits(v) > 0.0));
         }
     }
 
@@ -1660,7 +2243,7 @@ mod tests {
             let img = &img[..w * h];
             let mut full = [0u32; scratch_words(W, H)];
             let (a, b) = full.split_at_mut(w * h);
-            smooth(img, w, h, sigma, a, b);
+            smooth_f32(img, w, h, sigma, a, b);
             let (w2, h2) = (half_len(w), half_len(h));
             let mut words = [0u32; scratch_words(W, H)];
             let (tmp, rest) = words.split_at_mut(2 * w2 * h2);
