@@ -664,9 +664,12 @@ fn vertical_sse2<const R: usize>(
     }
 }
 
-/// The integer vertical pass row by row, four taps per pass over a chunk of
-/// [`CH`] columns: the same sums as [`vertical_sse2`] (integer sums are exact in
-/// any order).
+/// The integer vertical pass row by row, four taps per pass over a chunk of [`CH`]
+/// columns, four columns per step: a little-endian word of each row holds four
+/// pixels, whose even and odd bytes are folded as two 16-bit halves (at most 510 each),
+/// and each half times the tap goes to its column's i32 sum (16 × 16-bit products:
+/// `smlabb`/`smlatb` on the Cortex-M7). The same sums as [`vertical_sse2`] (integer
+/// sums are exact in any order).
 #[cfg_attr(target_arch = "x86_64", allow(dead_code))]
 #[inline(never)]
 fn vertical_rows(
@@ -696,25 +699,13 @@ fn vertical_rows(
                 while d + 3 <= r {
                     let up = |j: usize| row(y - d - j, x0, m).unwrap_or(&[]);
                     let dn = |j: usize| row(y + d + j, x0, m).unwrap_or(&[]);
-                    let (u0, u1, u2, u3) = (up(0), up(1), up(2), up(3));
-                    let (d0, d1, d2, d3) = (dn(0), dn(1), dn(2), dn(3));
-                    let qd = |j: usize| q.get(d + j).copied().unwrap_or(0) as i32;
-                    let (q0, q1, q2, q3) = (qd(0), qd(1), qd(2), qd(3));
-                    let ok = [u0, u1, u2, u3, d0, d1, d2, d3]
-                        .iter()
-                        .all(|s| s.len() >= m);
-                    if ok {
-                        let p = u0.iter().zip(d0).zip(u1.iter().zip(d1));
-                        let p = p.zip(u2.iter().zip(d2).zip(u3.iter().zip(d3)));
-                        for (a, (((&a0, &b0), (&a1, &b1)), ((&a2, &b2), (&a3, &b3)))) in
-                            acc.iter_mut().zip(p)
-                        {
-                            *a += q0 * (a0 as i32 + b0 as i32)
-                                + q1 * (a1 as i32 + b1 as i32)
-                                + q2 * (a2 as i32 + b2 as i32)
-                                + q3 * (a3 as i32 + b3 as i32);
-                        }
-                    }
+                    let qd = |j: usize| q.get(d + j).copied().unwrap_or(0);
+                    taps4_words(
+                        acc,
+                        [qd(0), qd(1), qd(2), qd(3)],
+                        [up(0), up(1), up(2), up(3)],
+                        [dn(0), dn(1), dn(2), dn(3)],
+                    );
                     d += 4;
                 }
             }
@@ -740,6 +731,71 @@ fn vertical_rows(
                 *o = (v as f32 * vscale).to_bits();
             }
         }
+    }
+}
+
+/// Four taps of [`vertical_rows`]: `acc[i] += Σ_j q[j]·(up[j][i] + dn[j][i])`, four
+/// columns per word (see there), the last `acc.len() % 4` one at a time. All rows must
+/// hold `acc.len()` pixels (a shorter one leaves `acc` unchanged).
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+#[inline(always)]
+fn taps4_words(acc: &mut [i32], q: [i16; 4], up: [&[u8]; 4], dn: [&[u8]; 4]) {
+    let m = acc.len();
+    if !up.iter().chain(dn.iter()).all(|s| s.len() >= m) {
+        return;
+    }
+    const EVEN: u32 = 0x00FF_00FF;
+    let word = |s: &[u8]| match <[u8; 4]>::try_from(s) {
+        Ok(b) => u32::from_le_bytes(b),
+        Err(_) => 0,
+    };
+    // the folded pixels of one tap: columns 0 and 2 (e), 1 and 3 (o), one per half
+    let fold = |u: u32, v: u32| {
+        (
+            (u & EVEN) + (v & EVEN),
+            ((u >> 8) & EVEN) + ((v >> 8) & EVEN),
+        )
+    };
+    // a 16-bit half (< 2¹⁵) times a tap: the signed 16 × 16 forms
+    let lo = |e: u32, q: i16| (e as i16) as i32 * q as i32;
+    let hi = |e: u32, q: i16| ((e >> 16) as i16) as i32 * q as i32;
+    let [u0, u1, u2, u3] = up;
+    let [d0, d1, d2, d3] = dn;
+    fn c(s: &[u8], n: usize) -> core::slice::ChunksExact<'_, u8> {
+        s.get(..n).unwrap_or(&[]).chunks_exact(4)
+    }
+    let n4 = m - m % 4;
+    let rows = c(u0, n4).zip(c(d0, n4)).zip(c(u1, n4).zip(c(d1, n4)));
+    let rows = rows.zip(c(u2, n4).zip(c(d2, n4)).zip(c(u3, n4).zip(c(d3, n4))));
+    let mut accs = acc.chunks_exact_mut(4);
+    for (a, (((a0, b0), (a1, b1)), ((a2, b2), (a3, b3)))) in (&mut accs).zip(rows) {
+        let (e0, o0) = fold(word(a0), word(b0));
+        let (e1, o1) = fold(word(a1), word(b1));
+        let (e2, o2) = fold(word(a2), word(b2));
+        let (e3, o3) = fold(word(a3), word(b3));
+        let [q0, q1, q2, q3] = q;
+        if let [s0, s1, s2, s3] = a {
+            *s0 += lo(e0, q0) + lo(e1, q1) + lo(e2, q2) + lo(e3, q3);
+            *s1 += lo(o0, q0) + lo(o1, q1) + lo(o2, q2) + lo(o3, q3);
+            *s2 += hi(e0, q0) + hi(e1, q1) + hi(e2, q2) + hi(e3, q3);
+            *s3 += hi(o0, q0) + hi(o1, q1) + hi(o2, q2) + hi(o3, q3);
+        }
+    }
+    // the last columns one at a time
+    fn tail(s: &[u8], t: usize, m: usize) -> core::slice::Iter<'_, u8> {
+        s.get(t..m).unwrap_or(&[]).iter()
+    }
+    let t = |s| tail(s, n4, m);
+    let rows = t(u0).zip(t(d0)).zip(t(u1).zip(t(d1)));
+    let rows = rows.zip(t(u2).zip(t(d2)).zip(t(u3).zip(t(d3))));
+    let [q0, q1, q2, q3] = q.map(|v| v as i32);
+    for (a, (((&a0, &b0), (&a1, &b1)), ((&a2, &b2), (&a3, &b3)))) in
+        accs.into_remainder().iter_mut().zip(rows)
+    {
+        *a += q0 * (a0 as i32 + b0 as i32)
+            + q1 * (a1 as i32 + b1 as i32)
+            + q2 * (a2 as i32 + b2 as i32)
+            + q3 * (a3 as i32 + b3 as i32);
     }
 }
 
