@@ -273,68 +273,13 @@ fn smooth_f32(img: &[u8], w: usize, h: usize, sigma: f32, a: &mut [u32], b: &mut
     let (Some(a), Some(img)) = (a.get_mut(..n), img.get(..n)) else {
         return;
     };
-    // horizontal pass, u8 → f32, through a zero-padded f32 copy of the row
-    let Some(pad) = b.get_mut(..w + 2 * r) else {
-        return;
-    };
-    // 1 / (weight inside) for the first r columns (the last r mirror them)
-    let mut colscale = [1.0f32; R_MAX];
-    for (x, c) in colscale.iter_mut().enumerate().take(r.min(w)) {
-        *c = 1.0 / weight_inside(&k, r, x, w);
+    // horizontal pass, u8 → f32 (the values as f32 bits, then the f32 pass in place)
+    for (o, &v) in a.iter_mut().zip(img) {
+        *o = (v as f32).to_bits();
     }
-    let mut acc = [0.0f32; CH];
-    for (src, dst) in img.chunks_exact(w).zip(a.chunks_exact_mut(w)) {
-        pad.iter_mut().for_each(|p| *p = 0);
-        if let Some(mid) = pad.get_mut(r..r + w) {
-            for (p, &s) in mid.iter_mut().zip(src) {
-                *p = (s as f32).to_bits();
-            }
-        }
-        let pad: &[u32] = pad;
-        for (ci, out) in dst.chunks_mut(CH).enumerate() {
-            let x0 = ci * CH;
-            let m = out.len();
-            let acc = &mut acc[..m];
-            let centre = pad.get(r + x0..r + x0 + m).unwrap_or(&[]);
-            for (a, &c) in acc.iter_mut().zip(centre) {
-                *a = k[0] * f(c);
-            }
-            // taps 4 at a time (the same additions in the same order as one at a time)
-            let mut d = 1;
-            while d + 3 <= r {
-                let lo = |j: usize| win(pad, r + x0 - d - j, m);
-                let hi = |j: usize| win(pad, r + x0 + d + j, m);
-                let kd = k.get(d..d + 4).unwrap_or(&[0.0; 4]);
-                taps4(
-                    acc,
-                    kd,
-                    [lo(0), lo(1), lo(2), lo(3)],
-                    [hi(0), hi(1), hi(2), hi(3)],
-                );
-                d += 4;
-            }
-            for (d, &kd) in k.iter().enumerate().take(r + 1).skip(d) {
-                let lo = pad.get(r + x0 - d..r + x0 - d + m).unwrap_or(&[]);
-                let hi = pad.get(r + x0 + d..r + x0 + d + m).unwrap_or(&[]);
-                for ((a, &l), &h) in acc.iter_mut().zip(lo).zip(hi) {
-                    *a += kd * (f(l) + f(h));
-                }
-            }
-            for (o, &v) in out.iter_mut().zip(acc.iter()) {
-                *o = v.to_bits();
-            }
-        }
-        // renormalise the border columns (missing pixels count as absent, not as 0);
-        // column x and column w − 1 − x share a scale, and each is scaled once even
-        // when the frame is narrower than 2r
-        for x in (0..r.min(w)).chain(r.max(w.saturating_sub(r))..w) {
-            let sc = colscale.get(x.min(w - 1 - x)).copied().unwrap_or(1.0);
-            if let Some(o) = dst.get_mut(x) {
-                *o = (f(*o) * sc).to_bits();
-            }
-        }
-    }
+    horizontal_f32(a, w, &k, r, b);
     // vertical pass in place; the ring keeps the original rows y − r ..= y
+    let mut acc = [0.0f32; CH];
     let slots = r + 1;
     let Some(ring) = b.get_mut(..slots * w) else {
         return;

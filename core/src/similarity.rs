@@ -104,21 +104,30 @@ fn tri(p: P, q: P, r: P) -> f32 {
     0.5 * math::abs(cross(p, q, r))
 }
 
-/// The crossing point of segments p1p2 and q1q2 when they properly cross.
-fn crossing(p1: P, p2: P, q1: P, q2: P) -> Option<P> {
+/// The sides of p1 and p2 from the line q1q2 (d1, d2) when segments p1p2 and q1q2
+/// properly cross (each pair of ends strictly on opposite sides of the other's line).
+#[inline]
+fn cross_sides(p1: P, p2: P, q1: P, q2: P) -> Option<(f32, f32)> {
     let d1 = cross(q1, q2, p1);
     let d2 = cross(q1, q2, p2);
     let d3 = cross(p1, p2, q1);
     let d4 = cross(p1, p2, q2);
-    if (d1 > 0.0 && d2 < 0.0 || d1 < 0.0 && d2 > 0.0)
-        && (d3 > 0.0 && d4 < 0.0 || d3 < 0.0 && d4 > 0.0)
-    {
-        // p1 + t (p2 − p1) with t = d1 / (d1 − d2) in (0, 1)
-        let t = d1 / (d1 - d2);
-        Some((p1.0 + t * (p2.0 - p1.0), p1.1 + t * (p2.1 - p1.1)))
-    } else {
-        None
-    }
+    let opposite = |a: f32, b: f32| a > 0.0 && b < 0.0 || a < 0.0 && b > 0.0;
+    (opposite(d1, d2) && opposite(d3, d4)).then_some((d1, d2))
+}
+
+/// True when segments p1p2 and q1q2 properly cross (the test of [`similarity`]'s
+/// crossing case; touching or collinear segments do not).
+pub(crate) fn segments_cross(p1: P, p2: P, q1: P, q2: P) -> bool {
+    cross_sides(p1, p2, q1, q2).is_some()
+}
+
+/// The crossing point of segments p1p2 and q1q2 when they properly cross.
+fn crossing(p1: P, p2: P, q1: P, q2: P) -> Option<P> {
+    let (d1, d2) = cross_sides(p1, p2, q1, q2)?;
+    // p1 + t (p2 − p1) with t = d1 / (d1 − d2) in (0, 1)
+    let t = d1 / (d1 - d2);
+    Some((p1.0 + t * (p2.0 - p1.0), p1.1 + t * (p2.1 - p1.1)))
 }
 
 /// Area enclosed by the closed polygon p0 p1 p2 p3, counting both lobes of a bow tie.

@@ -668,12 +668,19 @@ impl Tracker {
             self.missed = 0;
             Fate::Lives
         } else {
-            self.missed = self.missed.saturating_add(1);
-            if self.hits >= p.confirm && self.missed <= p.patience {
-                Fate::Lives
-            } else {
-                Fate::Weak
-            }
+            self.fail(p)
+        }
+    }
+
+    /// The survival rule for a frame the tracker failed: it is not visible, and a
+    /// confirmed tracker coasts through up to `patience` failed frames in a row.
+    fn fail(&mut self, p: &TrackParams) -> Fate {
+        self.visible = false;
+        self.missed = self.missed.saturating_add(1);
+        if self.hits >= p.confirm && self.missed <= p.patience {
+            Fate::Lives
+        } else {
+            Fate::Weak
         }
     }
 }
@@ -941,12 +948,13 @@ fn stub_beyond<S: EdgeScorer, C: Fn(&Line) -> bool>(
 }
 
 /// How far (px) inside the frame a reported track's line must reach somewhere: the
-/// Gabor filter's across taps at its narrowest (`N_ACROSS` · `min_step` = 3 px). A line
+/// Gabor filter's across taps at their narrowest (`N_ACROSS` · the default `min_step` =
+/// 3 px). A line
 /// that lies wholly in this band along the border (or outside the frame) is measured only
 /// by taps clamped onto the border, which replicate whatever the border row shows (the
 /// light beam's edge along the top, an edge running out of the frame): such a tracker
 /// lives on (it may come back inside) but is not reported.
-const REPORT_INSET: f32 = 3.0;
+const REPORT_INSET: f32 = gabor::N_ACROSS as f32 * GaborParams::DEFAULT.min_step;
 
 /// True when some part of `line` lies at least `inset` px inside a `w`×`h` frame (pixel
 /// centres 0..w−1, 0..h−1): the segment clipped to [inset, w−1−inset]×[inset, h−1−inset]
@@ -1012,16 +1020,9 @@ fn crosses(a: &Line, b: &Line, slack: f32) -> bool {
     if !steep {
         return false;
     }
-    let (bx1, by1) = (b.x1 - slack * ux, b.y1 - slack * uy);
-    let (bx2, by2) = (b.x2 + slack * ux, b.y2 + slack * uy);
-    let side = |px: f32, py: f32, qx: f32, qy: f32, rx: f32, ry: f32| {
-        (qx - px) * (ry - py) - (qy - py) * (rx - px)
-    };
-    let d1 = side(bx1, by1, bx2, by2, a.x1, a.y1);
-    let d2 = side(bx1, by1, bx2, by2, a.x2, a.y2);
-    let d3 = side(a.x1, a.y1, a.x2, a.y2, bx1, by1);
-    let d4 = side(a.x1, a.y1, a.x2, a.y2, bx2, by2);
-    d1 * d2 < 0.0 && d3 * d4 < 0.0
+    let b1 = (b.x1 - slack * ux, b.y1 - slack * uy);
+    let b2 = (b.x2 + slack * ux, b.y2 + slack * uy);
+    crate::similarity::segments_cross((a.x1, a.y1), (a.x2, a.y2), b1, b2)
 }
 
 /// The pool of trackers.
@@ -1230,11 +1231,10 @@ impl TrackPool {
                 Fate::Lives => {
                     // a tracker started beyond an occluder lives on its run alone
                     if !trim(t, scorer, params, cfg) && t.short {
-                        // the frame counts as failed after all
-                        t.visible = false;
+                        // the frame counts as failed after all: undo judge's pass
                         t.hits = t.hits.saturating_sub(1);
-                        t.missed = missed.saturating_add(1);
-                        if !(t.hits >= params.confirm && t.missed <= params.patience) {
+                        t.missed = missed;
+                        if let Fate::Weak = t.fail(params) {
                             c.removed += 1;
                             *slot = None;
                         }
@@ -2019,6 +2019,21 @@ mod tests {
         ]
     }
 
+    /// Detections of the bar's top edge pieces `tops` (x1, x2) and of the sides of the
+    /// occluder bands `sides` (x0, width).
+    fn pieces(tops: &[(f32, f32)], sides: &[(f32, f32)]) -> heapless::Vec<Detection, 8> {
+        let mut v = heapless::Vec::new();
+        for &(x1, x2) in tops {
+            v.push(top(x1, x2)).unwrap();
+        }
+        for &(x0, w) in sides {
+            for e in side_edges(x0, w) {
+                v.push(e).unwrap();
+            }
+        }
+        v
+    }
+
     fn extent(t: &Track) -> (f32, f32) {
         (t.line.x1.min(t.line.x2), t.line.x1.max(t.line.x2))
     }
@@ -2028,14 +2043,11 @@ mod tests {
         // 10 frames the detector bridges the 15 px occluder with one line, then it sees
         // the two pieces
         let dets = |f: usize| {
-            let mut v = heapless::Vec::new();
             if f < 10 {
-                v.push(top(20.0, 320.0)).unwrap();
+                pieces(&[(20.0, 320.0)], &[])
             } else {
-                v.push(top(20.0, 150.0)).unwrap();
-                v.push(top(165.0, 320.0)).unwrap();
+                pieces(&[(20.0, 150.0), (165.0, 320.0)], &[])
             }
-            v
         };
         let spans = |t: &Track| extent(t).0 < 140.0 && extent(t).1 > 175.0;
         // without edge evidence the track stays across the occluder and takes both pieces
@@ -2062,15 +2074,10 @@ mod tests {
         // occluders at 150..160 and 175..185: the piece 160..175 (15 px) is too short for
         // the detector, which sees the two long pieces only
         let dets = |_: usize| {
-            let mut v = heapless::Vec::new();
-            v.push(top(20.0, 150.0)).unwrap();
-            v.push(top(185.0, 320.0)).unwrap();
-            for x in [150.0, 175.0] {
-                for e in side_edges(x, 10.0) {
-                    v.push(e).unwrap();
-                }
-            }
-            v
+            pieces(
+                &[(20.0, 150.0), (185.0, 320.0)],
+                &[(150.0, 10.0), (175.0, 10.0)],
+            )
         };
         let occ = [150..160, 175..185];
         let stub = |t: &Track| {
@@ -2109,15 +2116,7 @@ mod tests {
     fn no_short_tracker_beyond_an_edge_that_ends_or_continues_long() {
         // a bar edge 20..320 with one occluder at 150..165: the piece beyond is long (its
         // own detection's), and past the bar's ends there is no edge
-        let dets = |_: usize| {
-            let mut v = heapless::Vec::new();
-            v.push(top(20.0, 150.0)).unwrap();
-            v.push(top(165.0, 320.0)).unwrap();
-            for e in side_edges(150.0, 15.0) {
-                v.push(e).unwrap();
-            }
-            v
-        };
+        let dets = |_: usize| pieces(&[(20.0, 150.0), (165.0, 320.0)], &[(150.0, 15.0)]);
         let tracks = top_edge_tracks(&TrackParams::DEFAULT, 150..165, dets);
         assert_eq!(tracks.len(), 2, "{tracks:?}");
         assert!(tracks.iter().all(|t| t.line.length() > 100.0), "{tracks:?}");
@@ -2127,12 +2126,11 @@ mod tests {
     fn fragments_of_one_edge_grow_along_it_and_merge_into_one_track() {
         // the detector sees two fragments once
         let dets = |f: usize| {
-            let mut v = heapless::Vec::new();
             if f == 0 {
-                v.push(top(40.0, 110.0)).unwrap();
-                v.push(top(210.0, 290.0)).unwrap();
+                pieces(&[(40.0, 110.0), (210.0, 290.0)], &[])
+            } else {
+                pieces(&[], &[])
             }
-            v
         };
         let off = TrackParams {
             trim_contrast: 0.0,

@@ -20,36 +20,30 @@
 #[inline(always)]
 fn pick4<const MAX: bool>(u: u32, v: u32) -> u32 {
     let r: u32;
+    // `sel` takes its first operand where GE is set (u[i] >= v[i]): u for the max, v for
+    // the min, so the pair (a, b) is ordered in Rust and one block serves both.
+    let (a, b) = if MAX { (u, v) } else { (v, u) };
     // SAFETY: `usub8` and `sel` read and write core registers only: `usub8` writes `r`
-    // (declared `out`, not `lateout`, so it is not allocated over `u` or `v`, which
-    // `sel` still reads) and the APSR.GE flags (GE[i] = u[i] >= v[i]; the block does not
-    // claim `preserves_flags`, so the compiler assumes the flags clobbered); `sel`
-    // overwrites `r` byte by byte from `u` or `v` by GE. No memory is read or written
-    // (`nomem`), no stack is used (`nostack`), and the result depends only on the inputs
-    // (`pure`). ARMv7E-M has both instructions (the DSP extension). Stable Rust cannot
-    // `cfg` on Arm's target features, so the gate is the architecture and ABI; an
-    // `eabihf` core without DSP should make the assembler reject the block at build
-    // time (not tried: only `thumbv7em-none-eabihf` is built).
+    // (declared `out`, not `lateout`, so it is not allocated over any input, `a` and `b`
+    // being those `sel` still reads) and the APSR.GE flags (GE[i] = u[i] >= v[i]; the
+    // block does not claim `preserves_flags`, so the compiler assumes the flags
+    // clobbered); `sel` overwrites `r` byte by byte from `a` or `b` by GE. No memory is
+    // read or written (`nomem`), no stack is used (`nostack`), and the result depends
+    // only on the inputs (`pure`). ARMv7E-M has both instructions (the DSP extension).
+    // Stable Rust cannot `cfg` on Arm's target features, so the gate is the architecture
+    // and ABI; an `eabihf` core without DSP should make the assembler reject the block
+    // at build time (not tried: only `thumbv7em-none-eabihf` is built).
     unsafe {
-        if MAX {
-            core::arch::asm!(
-                "usub8 {r}, {u}, {v}",
-                "sel {r}, {u}, {v}",
-                u = in(reg) u,
-                v = in(reg) v,
-                r = out(reg) r,
-                options(pure, nomem, nostack)
-            );
-        } else {
-            core::arch::asm!(
-                "usub8 {r}, {u}, {v}",
-                "sel {r}, {v}, {u}",
-                u = in(reg) u,
-                v = in(reg) v,
-                r = out(reg) r,
-                options(pure, nomem, nostack)
-            );
-        }
+        core::arch::asm!(
+            "usub8 {r}, {u}, {v}",
+            "sel {r}, {a}, {b}",
+            u = in(reg) u,
+            v = in(reg) v,
+            a = in(reg) a,
+            b = in(reg) b,
+            r = out(reg) r,
+            options(pure, nomem, nostack)
+        );
     }
     r
 }
