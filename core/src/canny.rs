@@ -55,7 +55,11 @@
 //!
 //! **Output.** One byte per pixel: 0, or [`EDGE`] | d where d (6 bits) is the gradient
 //! direction modulo 180° in 64 bins of 2.8125° (bin 0 = gradient along ±x, bin 32 =
-//! along ±y). The Hough stage votes only near that direction.
+//! along ±y). The Hough stage votes only near that direction. At full resolution a
+//! pixel that passed the suppression and the low threshold but that no chain from a
+//! strong pixel reached keeps the state [`WEAK_REFUSED`] | d: not an edge
+//! ([`is_edge`] is false), but the Hough stage's line hysteresis may still use it
+//! (`hough`, step 5). The half grid reports edges only.
 //!
 //! **Memory.** `words` holds the smoothed image (w·h f32), replaced row by row by the
 //! magnitudes (f32 with the weight bits), then reused by the stack; row buffers and two
@@ -93,6 +97,8 @@ pub const DIR_BINS: usize = 64;
 
 const STATE_MASK: u8 = 0xC0;
 const WEAK: u8 = 0x40;
+/// State bits of a weak pixel Canny's hysteresis refused (see the module doc).
+pub const WEAK_REFUSED: u8 = WEAK;
 const STRONG: u8 = 0x80;
 
 /// True when the byte marks an edge pixel.
@@ -1339,12 +1345,14 @@ fn hysteresis_with<const ALONG: bool>(edges: &mut [u8], w: usize, stack: &mut [u
             }
         }
     }
-    // branch-free, so it vectorises
+    // branch-free, so it vectorises: edges stay, and so do the weak pixels no chain
+    // reached (state WEAK, for the Hough stage's line hysteresis); the rest is 0
     let mut count = 0u32;
+    // (no STRONG-only byte is left: every strong pixel seeded a chain, so the states
+    // are 0, WEAK or EDGE, and bit 6 tells the kept ones; EDGE is the top state)
     for e in edges.iter_mut() {
-        let keep = *e & STATE_MASK == EDGE;
-        count += keep as u32;
-        *e = if keep { *e } else { 0 };
+        count += (*e >= EDGE) as u32;
+        *e = if *e & WEAK != 0 { *e } else { 0 };
     }
     count
 }
@@ -2339,8 +2347,9 @@ mod tests {
         assert!([(2, 2), (3, 2), (4, 3), (5, 4)]
             .iter()
             .all(|&(x, y)| e[y * WW + x] == EDGE | 5));
-        assert_eq!(e[WW + 6], 0, "a weak chain alone is dropped");
-        assert_eq!(e[2 * WW + 6], 0);
+        assert_eq!(e[WW + 6], WEAK_REFUSED, "a weak chain alone is no edge");
+        assert_eq!(e[2 * WW + 6], WEAK_REFUSED);
+        assert!(!is_edge(e[WW + 6]));
     }
 
     #[test]

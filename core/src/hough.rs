@@ -32,7 +32,16 @@
 //!    crossing member when it lies 1 px off the near piece's line (seen on `inspection`:
 //!    a 133 px edge lost that way). Its pixels were never taken, so the next round
 //!    finds it. See `docs/detector.md` ("Hough rounds") for what it changes on clips.
-//! 5. **Merge.** Segments of one edge (unsigned angle within `merge_angle`, the shorter's
+//! 5. **Line hysteresis** (`weak_length` > 0, default 20 px). Canny's map keeps the weak
+//!    pixels its hysteresis refused ([`canny::WEAK_REFUSED`]: above the low threshold,
+//!    no chain to a strong pixel). One more round of steps 1–3 votes with them only,
+//!    each becoming an edge pixel as it votes; its walks take them together with the
+//!    untaken edge pixels and keep runs of at least `weak_length` (and `min_length`,
+//!    border pieces too). A faint edge under a frame's
+//!    automatic thresholds is believed when it is long and straight, where Canny asks
+//!    for a connected strong pixel; snow rings are short and curved. See
+//!    `docs/detector.md` ("Line hysteresis").
+//! 6. **Merge.** Segments of one edge (unsigned angle within `merge_angle`, the shorter's
 //!    endpoints within `merge_distance` of the longer's line, overlapping or with a gap
 //!    below `fill_gap`) become one, along the longer's line over their union.
 //!
@@ -50,9 +59,10 @@
 //! where `fill_gap` = 15 alone gave 148.
 //!
 //! **Cost.** Per round: votes ≤ edge pixels × (2·window/step + 1) (later rounds only
-//! the untaken pixels); one pass over the accumulator; per peak a walk of at most the
-//! frame's diagonal × (band height ≤ ρ step·√2 + 1). Then the merge, ≤ [`S_MAX`]²/2
-//! pair tests. All bounded by the frame size, `rounds` and the capacities.
+//! the untaken pixels, the line-hysteresis round only the refused weak ones); one pass
+//! over the accumulator; per peak a walk of at most the frame's diagonal × (band height
+//! ≤ ρ step·√2 + 1). Then the merge, ≤ [`S_MAX`]²/2 pair tests. All bounded by the
+//! frame size, `rounds` + 1 and the capacities.
 //!
 //! **Memory.** The accumulator (nθ·nρ u32) in the word scratch; everything else is a few
 //! KiB of fixed arrays on the stack.
@@ -116,6 +126,11 @@ pub struct HoughParams {
     /// Smallest fraction of a run's extent (along its major axis) that holds edge
     /// pixels: a run bridged mostly across `fill_gap`s is a chain of snow blobs.
     pub min_fill: f32,
+    /// Line hysteresis: after the rounds, one more round in which the *weak* pixels
+    /// Canny's hysteresis refused (above the low threshold, not connected to a strong
+    /// one) vote, whose segments (of those and the untaken edge pixels) must be at
+    /// least this long (px; border pieces too). 0 = off. See the module doc, step 5.
+    pub weak_length: f32,
 }
 
 impl HoughParams {
@@ -135,6 +150,7 @@ impl HoughParams {
         merge_distance: 2.0,
         merge_angle: 5.0,
         min_fill: 0.7,
+        weak_length: 20.0,
     };
 }
 
@@ -198,6 +214,10 @@ pub struct HoughCounters {
     pub segments_dropped: u32,
     /// Segments merged into another.
     pub merged: u32,
+    /// Weak pixels the line-hysteresis round added (0 when it is off).
+    pub weak_pixels: u32,
+    /// Segments the line-hysteresis round found (before the merge).
+    pub weak_segments: u32,
 }
 
 /// The frame's segments (unoriented: the Gabor stage orients them).
@@ -404,23 +424,38 @@ pub fn segments(
     // the peaks of the round before (their bins are walked: a later round skips them)
     let mut peaks: heapless::Vec<(u16, u16), P_MAX> = heapless::Vec::new();
     for _ in 0..p.rounds.clamp(1, ROUNDS_MAX) {
-        one_round(edges, w, h, p, &g, acc, cand, &mut peaks, out, &mut c);
+        one_round::<false>(edges, w, h, p, &g, acc, cand, &mut peaks, out, &mut c);
         c.peaks = c.peaks.saturating_add(peaks.len() as u32);
         if peaks.is_empty() || out.is_full() {
             break;
         }
     }
-    // 4. merge
+    // 5. line hysteresis: the refused weak pixels join the untaken edge pixels
+    if p.weak_length > 0.0 && !out.is_full() {
+        let long = p.weak_length.max(p.min_length);
+        let q = HoughParams {
+            min_length: long,
+            border_length: long,
+            ..*p
+        };
+        let before = out.len();
+        one_round::<true>(edges, w, h, &q, &g, acc, cand, &mut peaks, out, &mut c);
+        c.peaks = c.peaks.saturating_add(peaks.len() as u32);
+        c.weak_segments = (out.len() - before) as u32;
+    }
+    // 6. merge
     merge(out, p, &mut c);
     Ok(c)
 }
 
 /// One round of steps 1–3 (see the module doc): votes with the untaken edge pixels,
 /// skips the bins of the round before (`peaks` holds them on entry, this round's on
-/// return) and walks the new peaks' bands. Not inlined: the rounds share one frame.
+/// return) and walks the new peaks' bands. With `WEAK` (step 5) only the weak pixels
+/// Canny refused vote, each becoming an edge pixel as it does, so the walks take them
+/// together with the untaken edge pixels. Not inlined: the rounds share one frame.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-fn one_round(
+fn one_round<const WEAK: bool>(
     edges: &mut [u8],
     w: usize,
     h: usize,
@@ -435,21 +470,32 @@ fn one_round(
     // 1. vote (later rounds: only the pixels no segment has taken are still EDGE)
     acc.iter_mut().for_each(|v| *v = 0);
     for y in 0..h {
-        let Some(row) = edges.get(y * w..y * w + w) else {
+        let Some(row) = edges.get_mut(y * w..y * w + w) else {
             continue;
         };
-        // 8 pixels at a time: a group where no byte has bit 7 holds no edge pixel
-        for (gi, group) in row.chunks(8).enumerate() {
-            let bits = <[u8; 8]>::try_from(group).map_or(u64::MAX, u64::from_le_bytes);
-            if bits & 0x8080_8080_8080_8080 == 0 {
+        // 8 pixels at a time: skip a group with no voter (no bit 7: no edge pixel; for
+        // the weak round no weak-only byte); a short tail group is always looked at
+        for (gi, group) in row.chunks_mut(8).enumerate() {
+            let any = match <[u8; 8]>::try_from(&*group) {
+                Ok(a) if WEAK => weak_bytes(u64::from_le_bytes(a)) != 0,
+                Ok(a) => u64::from_le_bytes(a) & 0x8080_8080_8080_8080 != 0,
+                Err(_) => true,
+            };
+            if !any {
                 continue;
             }
-            for (k, &e) in group.iter().enumerate() {
-                if e & 0xC0 != EDGE {
+            for (k, e) in group.iter_mut().enumerate() {
+                if WEAK {
+                    if *e & 0xC0 != canny::WEAK_REFUSED {
+                        continue;
+                    }
+                    *e |= EDGE;
+                    c.weak_pixels = c.weak_pixels.saturating_add(1);
+                } else if *e & 0xC0 != EDGE {
                     continue;
                 }
                 let x = gi * 8 + k;
-                let (s, cnt) = g.window(canny::direction(e));
+                let (s, cnt) = g.window(canny::direction(*e));
                 // the window wraps at 180°: θ bins s.. then 0..
                 let first = cnt.min(g.n_theta - s);
                 g.vote(acc, s, first, x, y);
@@ -811,7 +857,15 @@ impl Band<'_> {
     }
 }
 
-/// Step 4: merges segments of one edge, longest first.
+/// Bit 6 of each byte of `bits` (eight edge-map bytes) whose state is
+/// [`canny::WEAK_REFUSED`] (bit 6 without bit 7), 0 elsewhere: a byte's bit 7 shifted
+/// right by one lands on its own bit 6.
+#[inline]
+fn weak_bytes(bits: u64) -> u64 {
+    bits & 0x4040_4040_4040_4040 & !(bits >> 1)
+}
+
+/// Step 6: merges segments of one edge, longest first.
 #[inline(never)]
 fn merge(segs: &mut Segments, p: &HoughParams, c: &mut HoughCounters) {
     // longest first (stable, no recursion: see `math::sort_by_key_desc`)
@@ -1013,6 +1067,75 @@ mod tests {
         };
         let (segs3, _) = detect_lines(&img, &three);
         assert_eq!(segs3.len(), segs2.len());
+    }
+
+    #[test]
+    fn a_long_weak_edge_comes_out_of_the_line_hysteresis_round() {
+        // a faint step of 4 gray levels (Sobel magnitude about 8.5 at σ = 1.5: above the
+        // low threshold 4, below the high 10) along y = 59.5 for x 10..110, touching no
+        // strong pixel, and a faint 3x3 spot (a ring of weak pixels, no line)
+        let mut img = [30u8; W * H];
+        for y in 60..H {
+            for x in 10..110 {
+                img[y * W + x] = 34;
+            }
+        }
+        for y in 20..23 {
+            for x in 50..53 {
+                img[y * W + x] = 36;
+            }
+        }
+        let on_step = |segs: &Segments| {
+            segs.iter()
+                .filter(|l| {
+                    near(l, 10.0, 59.5, 110.0, 59.5, 5.0) || near(l, 110.0, 59.5, 10.0, 59.5, 5.0)
+                })
+                .count()
+        };
+        let off = HoughParams {
+            weak_length: 0.0,
+            ..HoughParams::DEFAULT
+        };
+        let (s0, c0) = detect_lines(&img, &off);
+        assert_eq!(on_step(&s0), 0, "Canny alone refuses it: {s0:?}");
+        assert_eq!((c0.weak_pixels, c0.weak_segments), (0, 0));
+        let (s1, c1) = detect_lines(&img, &HoughParams::DEFAULT);
+        assert_eq!(on_step(&s1), 1, "line hysteresis finds it: {s1:?}");
+        assert!(c1.weak_pixels >= 90, "{c1:?}");
+        assert!(c1.weak_segments >= 1);
+        // nothing near the spot, in either
+        let at_spot = |segs: &Segments| {
+            segs.iter()
+                .filter(|l| math::abs(0.5 * (l.y1 + l.y2) - 21.0) < 8.0)
+                .count()
+        };
+        assert_eq!((at_spot(&s0), at_spot(&s1)), (0, 0), "{s1:?}");
+        // longer than the edge: refused again
+        let long = HoughParams {
+            weak_length: 150.0,
+            ..HoughParams::DEFAULT
+        };
+        let (s2, _) = detect_lines(&img, &long);
+        assert_eq!(on_step(&s2), 0, "{s2:?}");
+    }
+
+    #[test]
+    fn weak_bytes_marks_exactly_the_refused_weak_bytes() {
+        // random words against the rule written byte by byte
+        let mut s = 12345u64;
+        for _ in 0..20_000 {
+            s = s
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            let bits = s;
+            let mut want = 0u64;
+            for (i, b) in bits.to_le_bytes().iter().enumerate() {
+                if b & 0xC0 == canny::WEAK_REFUSED {
+                    want |= 0x40 << (8 * i);
+                }
+            }
+            assert_eq!(weak_bytes(bits), want, "{bits:#018x}");
+        }
     }
 
     #[test]

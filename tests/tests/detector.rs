@@ -343,7 +343,9 @@ fn noise_and_checkerboards_stay_within_capacities_with_overflow_counted() {
                 out.len()
             );
             assert!(out.len() <= D_MAX);
-            assert!(c.peaks as usize <= params.hough.max_peaks * params.hough.rounds);
+            // the rounds, plus the line-hysteresis round when it is on
+            let rounds = params.hough.rounds + (params.hough.weak_length > 0.0) as usize;
+            assert!(c.peaks as usize <= params.hough.max_peaks * rounds);
             assert!(c.candidates as usize <= hough::S_MAX);
             assert!(c.edge_pixels as usize <= (W - 2) * (H - 2));
             assert_eq!(c.skipped, 0);

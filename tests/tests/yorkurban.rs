@@ -228,9 +228,10 @@ fn yorkurban_precision_recall_next_to_opencv() {
     let o = tallies["snowline detector"];
     assert_eq!(o.tp + o.fn_, o.truth);
     // regression floors, well under what the defaults score (docs/detector.md)
-    assert!(o.p() >= 0.5, "precision fell to {:.3}", o.p());
+    assert!(o.p() >= 0.45, "precision fell to {:.3}", o.p());
+    assert!(o.f1() >= 0.24, "F1 fell to {:.3}", o.f1());
     assert!(
-        o.by_len[2].1 as f64 / o.by_len[2].0 as f64 >= 0.3,
+        o.by_len[2].1 as f64 / o.by_len[2].0 as f64 >= 0.4,
         "long-line recall fell"
     );
 }
