@@ -984,7 +984,7 @@ fn gradient(
                 win(m, (y - 1) * w, w),
             );
             if let Some(s) = sec.get_mut((y - 2) * w..(y - 1) * w) {
-                nms_row::<false>(u, c, d, s, keep, &dirs, &mut []);
+                suppress(u, c, d, s, keep, &dirs);
             }
         }
         let (_, tail) = a.split_at_mut(y * w);
@@ -1043,7 +1043,7 @@ fn gradient(
             win(m, (h - 1) * w, w),
         );
         if let Some(s) = sec.get_mut((h - 2) * w..(h - 1) * w) {
-            nms_row::<false>(u, c, d, s, keep, &dirs, &mut []);
+            suppress(u, c, d, s, keep, &dirs);
         }
     }
     for y in [0, h - 1] {
@@ -1197,6 +1197,81 @@ fn nms_row<const SUB: bool>(
                 0
             };
         }
+    }
+}
+
+/// The full-resolution suppression of one row: the branch-free [`nms_row`] where it
+/// vectorises, [`nms_row_scalar`] (the same bits) on the Cortex-M.
+#[inline(always)]
+fn suppress(u: &[u32], c: &[u32], d: &[u32], sec: &mut [u8], keep: &mut [u32], dirs: &[u8; 256]) {
+    #[cfg(target_arch = "arm")]
+    {
+        let _ = keep;
+        nms_row_scalar(u, c, d, sec, dirs);
+    }
+    #[cfg(not(target_arch = "arm"))]
+    nms_row::<false>(u, c, d, sec, keep, dirs, &mut []);
+}
+
+/// [`nms_row`]`::<false>` pixel by pixel with branches, for targets without SIMD (the
+/// Cortex-M7): the same keep decision, bit for bit. Most pixels are settled without the
+/// interpolation: a zero magnitude is never kept, and when both neighbours on one side
+/// exceed m·(1 + 2⁻²⁰) the interpolated magnitude there exceeds m whatever the weight.
+/// Proof: with L the smaller neighbour, the rounded c = fl(fl(a·w) + fl(b·fl(1 − w)))
+/// is at least L·(1 − u)³ (u = 2⁻²⁴, every term non-negative), and L > fl(m·k) ≥
+/// m·k·(1 − u) with k = 1 + 2⁻²⁰, so c ≥ m·k·(1 − u)⁴ > m. Otherwise the full rule is
+/// evaluated with [`nms_row`]'s expressions, in its order.
+#[cfg_attr(not(any(target_arch = "arm", test)), allow(dead_code))]
+fn nms_row_scalar(u: &[u32], c: &[u32], d: &[u32], sec: &mut [u8], dirs: &[u8; 256]) {
+    let w = sec.len();
+    if w < 3 || u.len() < w || c.len() < w || d.len() < w {
+        sec.iter_mut().for_each(|e| *e = 0);
+        return;
+    }
+    const K: f32 = 1.0 + 1.0 / 1_048_576.0;
+    for x in 1..w - 1 {
+        let (Some(&s), Some(&cc)) = (sec.get(x), c.get(x)) else {
+            continue;
+        };
+        let at = |r: &[u32], i: usize| r.get(i).copied().unwrap_or(0);
+        let m = mag_of(cc);
+        let kept = if m > 0.0 {
+            let same = s & 0x80 != 0;
+            let major_y = s & 0x40 != 0;
+            let (n1p, n1m, n2p, n2m) = match (major_y, same) {
+                (true, true) => (at(d, x), at(u, x), at(d, x + 1), at(u, x - 1)),
+                (true, false) => (at(d, x), at(u, x), at(d, x - 1), at(u, x + 1)),
+                (false, true) => (at(c, x + 1), at(c, x - 1), at(d, x + 1), at(u, x - 1)),
+                (false, false) => (at(c, x + 1), at(c, x - 1), at(u, x + 1), at(d, x - 1)),
+            };
+            let bar = m * K;
+            let (p1, p2, m1, m2) = (mag_of(n1p), mag_of(n2p), mag_of(n1m), mag_of(n2m));
+            if p1.min(p2) > bar || m1.min(m2) > bar {
+                false
+            } else {
+                let wgt = (cc & WMASK) as f32 * (1.0 / WMAX);
+                let c_plus = p2 * wgt + p1 * (1.0 - wgt);
+                let c_minus = m2 * wgt + m1 * (1.0 - wgt);
+                #[allow(clippy::neg_cmp_op_on_partial_ord)]
+                let k = !(c_plus > m) & !(c_minus > m);
+                k
+            }
+        } else {
+            false
+        };
+        if let Some(e) = sec.get_mut(x) {
+            *e = if kept {
+                WEAK | dirs.get(s as usize).copied().unwrap_or(0)
+            } else {
+                0
+            };
+        }
+    }
+    if let Some(e) = sec.first_mut() {
+        *e = 0;
+    }
+    if let Some(e) = sec.last_mut() {
+        *e = 0;
     }
 }
 
@@ -1871,6 +1946,36 @@ pub fn canny(
     words: &mut [u32],
     edges: &mut [u8],
 ) -> Result<CannyStats, CannyError> {
+    canny_probed(img, w, h, params, words, edges, |_| {})
+}
+
+/// The phases of a full-resolution [`canny`] run, in order, as [`canny_probed`] reports
+/// them (the half grid reports none).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CannyPhase {
+    /// The Gaussian smoothing is done.
+    Smoothed,
+    /// The gradient, its magnitudes and histogram and the non-maximum suppression.
+    Gradient,
+    /// The thresholds are chosen.
+    Thresholds,
+    /// The local maxima are classed weak or strong.
+    Classified,
+    /// The hysteresis is done (the map is final).
+    Hysteresis,
+}
+
+/// [`canny`] with `probe` called after each phase: a profiler's hook (the Cortex-M7
+/// firmware reads its instruction clock there). `canny` is this with an empty closure.
+pub fn canny_probed<F: FnMut(CannyPhase)>(
+    img: &[u8],
+    w: usize,
+    h: usize,
+    params: &CannyParams,
+    words: &mut [u32],
+    edges: &mut [u8],
+    mut probe: F,
+) -> Result<CannyStats, CannyError> {
     let n = w * h;
     if img.len() < n {
         return Err(CannyError::ScratchTooSmall {
@@ -1908,6 +2013,7 @@ pub fn canny(
     let (a, b) = words.split_at_mut(n);
     // 1. smooth
     smooth(img, w, h, sigma, a, b);
+    probe(CannyPhase::Smoothed);
     // 2. gradient magnitudes (f32, in place of the smoothed image) and sector bytes
     // region b: ring, gx, gy and NMS rows (5·w words), then the two 256-bin histograms
     let (b, hists) = b.split_at_mut((5 * w).min(b.len()));
@@ -1915,6 +2021,7 @@ pub fn canny(
     let h2 = h2.get_mut(..256).unwrap_or(&mut []);
     hist.iter_mut().for_each(|c| *c = 0);
     let max_magnitude = gradient(a, b, edges, w, h, params.auto.then_some(&mut *hist));
+    probe(CannyPhase::Gradient);
     let mags: &[u32] = a;
     // 3. thresholds
     let (low, high) = if params.auto {
@@ -1923,11 +2030,14 @@ pub fn canny(
     } else {
         (params.low, params.high)
     };
+    probe(CannyPhase::Thresholds);
     // 4. the local maxima (non-maximum suppression ran with the gradient, row by row)
     // above `low` are kept, STRONG from `high`
     classify(edges, mags, low, high);
+    probe(CannyPhase::Classified);
     // 5. hysteresis: the stack reuses the magnitudes' words (no longer needed)
     let count = hysteresis(edges, w, a);
+    probe(CannyPhase::Hysteresis);
     Ok(CannyStats {
         edge_pixels: count,
         low,
@@ -2432,6 +2542,48 @@ mod tests {
     }
 
     #[test]
+    fn scalar_suppression_matches_the_vector_row_at_near_ties() {
+        // magnitudes within a few ulps of each other (and of m·(1 + 2⁻²⁰), the scalar
+        // row's early-reject bar): the interpolation's rounding decides, and both rows
+        // must decide alike
+        const WW: usize = 29;
+        let dirs = direction_table();
+        let mut s = 777u32;
+        let mut rnd = || {
+            s = s.wrapping_mul(1103515245).wrapping_add(12345);
+            s >> 8
+        };
+        for _ in 0..3000 {
+            let base = 1.0 + (rnd() % 1000) as f32 * 0.37;
+            let mut m = [0u32; 3 * WW];
+            for v in m.iter_mut() {
+                let k = (rnd() % 48) as i32 - 24;
+                // steps of 2^WBITS in the bits: the weight bits stay free
+                let bits = (base.to_bits() as i32 + k * 2 * (WMASK as i32 + 1)) as u32;
+                let mag = if rnd() % 16 == 0 { 0 } else { bits };
+                *v = (mag & !WMASK) | (rnd() & WMASK);
+            }
+            let mut sec = [0u8; WW];
+            for b in sec.iter_mut() {
+                *b = rnd() as u8;
+            }
+            let (mut a, mut b) = (sec, sec);
+            let mut keep = [0u32; WW];
+            nms_row::<false>(
+                &m[..WW],
+                &m[WW..2 * WW],
+                &m[2 * WW..],
+                &mut a,
+                &mut keep,
+                &dirs,
+                &mut [],
+            );
+            nms_row_scalar(&m[..WW], &m[WW..2 * WW], &m[2 * WW..], &mut b, &dirs);
+            assert_eq!(a, b);
+        }
+    }
+
+    #[test]
     fn row_suppression_matches_the_per_pixel_rule() {
         // random magnitudes (with weights) and sectors, ties included: the branch-free
         // row kernel against skimage's rule written per pixel with index offsets
@@ -2477,6 +2629,15 @@ mod tests {
                 &mut off,
             );
             assert_eq!(got, got_sub);
+            let mut got_scalar = sec;
+            nms_row_scalar(
+                &m[..WW],
+                &m[WW..2 * WW],
+                &m[2 * WW..],
+                &mut got_scalar,
+                &dirs,
+            );
+            assert_eq!(got, got_scalar, "the Cortex-M row against the vector row");
             for (&g, &o) in got.iter().zip(&off) {
                 assert!(o & 0xF0 == 0 && (g != 0 || o == 0), "code {o:#x} on {g:#x}");
                 assert!(o & 3 != 3 && o & 12 != 12, "both signs in {o:#x}");

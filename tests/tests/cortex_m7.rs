@@ -553,9 +553,21 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
     // the detector's steps, timed apart on some frames, add up to its stage
     let steps = std::fs::read_to_string(out_dir.join("detect_steps.csv")).unwrap();
     let mut sums = [0u64; 4];
+    let mut phases = [0u64; 5];
     let mut profiled = 0;
     for row in steps.lines().skip(1) {
         let v: Vec<u64> = row.split(',').map(|x| x.parse().unwrap()).collect();
+        assert_eq!(v.len(), 11, "{row}");
+        // Canny's phases, read at its probe, add up to the Canny step
+        let ph: u64 = v[6..11].iter().sum();
+        assert!(
+            ph.abs_diff(v[1]) <= v[1] / 50 + 2_000,
+            "Canny phases {ph} vs the Canny step {}: {row}",
+            v[1]
+        );
+        for (s, &x) in phases.iter_mut().zip(&v[6..11]) {
+            *s += x;
+        }
         let (parts, stage) = (v[1] + v[2] + v[3], v[5]);
         assert!(
             parts.abs_diff(stage) <= stage / 20 + 4_000,
@@ -574,6 +586,15 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
         sums[1] / profiled as u64,
         sums[2] / profiled as u64,
         sums[3] / profiled as u64
+    );
+    let p = profiled as u64;
+    eprintln!(
+        "Canny phases per profiled frame (mean): smoothing {}, gradient with suppression and histogram {}, thresholds {}, classification {}, hysteresis {}",
+        phases[0] / p,
+        phases[1] / p,
+        phases[2] / p,
+        phases[3] / p,
+        phases[4] / p
     );
 
     // memory: statics and the measured stack fit the 1 MiB the linker was given

@@ -195,7 +195,7 @@ fn main() -> ! {
     motion.line(report::MOTION_HEADER);
     instr.line("frame,preprocess,motion,detect,track,other,total");
     if let Some(f) = steps.as_mut() {
-        f.line("frame,canny,hough,gabor,segments,detect_stage");
+        f.line("frame,canny,hough,gabor,segments,detect_stage,smooth,gradient,thresholds,classify,hysteresis");
     }
 
     let mut stack_used = setup_stack.high_water().used;
@@ -242,9 +242,20 @@ fn main() -> ! {
             };
             let p = &pipe.params().detect;
             let d = profile::detect_split(img, p, prof_words, prof_bytes, &clock);
+            let c = d.canny_phases;
             f.fmt(format_args!(
-                "{},{},{},{},{},{}\n",
-                frames, d.canny, d.hough, d.gabor, d.segments, split.stage[2]
+                "{},{},{},{},{},{},{},{},{},{},{}\n",
+                frames,
+                d.canny,
+                d.hough,
+                d.gabor,
+                d.segments,
+                split.stage[2],
+                c[0],
+                c[1],
+                c[2],
+                c[3],
+                c[4]
             ));
         }
         for (s, x) in sum.stage.iter_mut().zip(split.stage) {

@@ -27,6 +27,9 @@ pub struct DetectSplit {
     pub gabor: u64,
     /// Segments scored.
     pub segments: u64,
+    /// Canny's phases ([`canny::CannyPhase`] order: smoothing, gradient with the
+    /// suppression and histogram, thresholds, classification, hysteresis).
+    pub canny_phases: [u64; 5],
 }
 
 /// Times the detector's steps on `img`.
@@ -39,9 +42,21 @@ pub fn detect_split(
     clock: &Clock,
 ) -> DetectSplit {
     let (w, h) = (img.width(), img.height());
+    let mut marks = [0u32; 5];
     let t0 = clock.now();
-    let edges_ok = canny::canny(img.data(), w, h, &p.canny, words, bytes).is_ok();
+    let edges_ok = canny::canny_probed(img.data(), w, h, &p.canny, words, bytes, |ph| {
+        if let Some(m) = marks.get_mut(ph as usize) {
+            *m = clock.now();
+        }
+    })
+    .is_ok();
     let t1 = clock.now();
+    let mut canny_phases = [0u64; 5];
+    let mut from = t0;
+    for (c, &m) in canny_phases.iter_mut().zip(marks.iter()) {
+        *c = clock.instructions(from, m);
+        from = m;
+    }
     let mut segs = hough::Segments::new();
     if edges_ok {
         let _ = hough::segments(bytes, w, h, &p.hough, words, &mut segs);
@@ -58,5 +73,6 @@ pub fn detect_split(
         hough: clock.instructions(t1, t2),
         gabor: clock.instructions(t2, t3),
         segments: segs.len() as u64,
+        canny_phases,
     }
 }
