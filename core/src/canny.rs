@@ -999,40 +999,25 @@ fn gradient(
         let mid = win(ring, cur, w);
         let above = if y > 0 { win(ring, prv, w) } else { mid };
         let below = if y + 1 < h { win(below, 0, w) } else { mid };
-        // gx, gy of the inner columns: straight slices, vectorisable
-        let n = w - 2;
-        let (al, ac, ar) = (win(above, 0, n), win(above, 1, n), win(above, 2, n));
-        let (ml, mr) = (win(mid, 0, n), win(mid, 2, n));
-        let (bl, bc, br) = (win(below, 0, n), win(below, 1, n), win(below, 2, n));
-        let gxs = gxb.get_mut(1..w - 1).unwrap_or(&mut []);
-        let left = al.iter().zip(ml).zip(bl);
-        let right = ar.iter().zip(mr).zip(br);
-        for (g, (((&a0, &m0), &b0), ((&a2, &m2), &b2))) in gxs.iter_mut().zip(left.zip(right)) {
-            *g = ((f(a2) + 2.0 * f(m2) + f(b2)) - (f(a0) + 2.0 * f(m0) + f(b0))).to_bits();
-        }
-        let gys = gyb.get_mut(1..w - 1).unwrap_or(&mut []);
-        let top = al.iter().zip(ac).zip(ar);
-        let bot = bl.iter().zip(bc).zip(br);
-        for (g, (((&a0, &a1), &a2), ((&b0, &b1), &b2))) in gys.iter_mut().zip(top.zip(bot)) {
-            *g = ((f(b0) + 2.0 * f(b1) + f(b2)) - (f(a0) + 2.0 * f(a1) + f(a2))).to_bits();
-        }
-        // the two border columns replicate their neighbour
-        let at = |r: &[u32], x: usize| r.get(x).map_or(0.0, |&v| f(v));
-        for x in [0, w - 1] {
-            let xl = x.saturating_sub(1);
-            let xr = if x + 1 < w { x + 1 } else { x };
-            let (a0, a1, a2) = (at(above, xl), at(above, x), at(above, xr));
-            let (m0, m2) = (at(mid, xl), at(mid, xr));
-            let (b0, b1, b2) = (at(below, xl), at(below, x), at(below, xr));
-            if let (Some(gx), Some(gy)) = (gxb.get_mut(x), gyb.get_mut(x)) {
-                *gx = ((a2 + 2.0 * m2 + b2) - (a0 + 2.0 * m0 + b0)).to_bits();
-                *gy = ((b0 + 2.0 * b1 + b2) - (a0 + 2.0 * a1 + a2)).to_bits();
-            }
-        }
         let Some(srow) = sec.get_mut(y * w..y * w + w) else {
             continue;
         };
-        magnitudes(row, srow, gxb, gyb, &mut max_bits, hist.as_deref_mut());
+        let rows = (above, mid, below);
+        #[cfg(target_arch = "arm")]
+        {
+            let _ = (&gxb, &gyb);
+            gradient_row_scalar(rows, row, srow, &mut max_bits, hist.as_deref_mut());
+        }
+        #[cfg(not(target_arch = "arm"))]
+        gradient_row(
+            rows,
+            gxb,
+            gyb,
+            row,
+            srow,
+            &mut max_bits,
+            hist.as_deref_mut(),
+        );
     }
     // the last inner row, then the border rows (never edges)
     if h >= 3 {
@@ -1099,6 +1084,146 @@ fn magnitudes(
 #[inline(always)]
 fn sub_code(v: f32) -> u32 {
     (v >= 0.5) as u32 | (((v <= -0.5) as u32) << 1)
+}
+
+/// One row of [`gradient`]: Sobel gx, gy of row `mid` (from `above` and `below`; the
+/// border columns replicate their neighbour) into `gxb`, `gyb`, then [`magnitudes`]
+/// into `row` and `srow`. Written as straight slices so that it vectorises.
+#[cfg_attr(target_arch = "arm", allow(dead_code))]
+#[inline(always)]
+fn gradient_row(
+    (above, mid, below): (&[u32], &[u32], &[u32]),
+    gxb: &mut [u32],
+    gyb: &mut [u32],
+    row: &mut [u32],
+    srow: &mut [u8],
+    max_bits: &mut u32,
+    hist: Option<&mut [u32]>,
+) {
+    let w = row.len();
+    if w < 3 {
+        return;
+    }
+    // gx, gy of the inner columns: straight slices, vectorisable
+    let n = w - 2;
+    let (al, ac, ar) = (win(above, 0, n), win(above, 1, n), win(above, 2, n));
+    let (ml, mr) = (win(mid, 0, n), win(mid, 2, n));
+    let (bl, bc, br) = (win(below, 0, n), win(below, 1, n), win(below, 2, n));
+    let gxs = gxb.get_mut(1..w - 1).unwrap_or(&mut []);
+    let left = al.iter().zip(ml).zip(bl);
+    let right = ar.iter().zip(mr).zip(br);
+    for (g, (((&a0, &m0), &b0), ((&a2, &m2), &b2))) in gxs.iter_mut().zip(left.zip(right)) {
+        *g = ((f(a2) + 2.0 * f(m2) + f(b2)) - (f(a0) + 2.0 * f(m0) + f(b0))).to_bits();
+    }
+    let gys = gyb.get_mut(1..w - 1).unwrap_or(&mut []);
+    let top = al.iter().zip(ac).zip(ar);
+    let bot = bl.iter().zip(bc).zip(br);
+    for (g, (((&a0, &a1), &a2), ((&b0, &b1), &b2))) in gys.iter_mut().zip(top.zip(bot)) {
+        *g = ((f(b0) + 2.0 * f(b1) + f(b2)) - (f(a0) + 2.0 * f(a1) + f(a2))).to_bits();
+    }
+    // the two border columns replicate their neighbour
+    let at = |r: &[u32], x: usize| r.get(x).map_or(0.0, |&v| f(v));
+    for x in [0, w - 1] {
+        let xl = x.saturating_sub(1);
+        let xr = if x + 1 < w { x + 1 } else { x };
+        let (a0, a1, a2) = (at(above, xl), at(above, x), at(above, xr));
+        let (m0, m2) = (at(mid, xl), at(mid, xr));
+        let (b0, b1, b2) = (at(below, xl), at(below, x), at(below, xr));
+        if let (Some(gx), Some(gy)) = (gxb.get_mut(x), gyb.get_mut(x)) {
+            *gx = ((a2 + 2.0 * m2 + b2) - (a0 + 2.0 * m0 + b0)).to_bits();
+            *gy = ((b0 + 2.0 * b1 + b2) - (a0 + 2.0 * a1 + a2)).to_bits();
+        }
+    }
+    magnitudes(row, srow, gxb, gyb, max_bits, hist);
+}
+
+/// [`gradient_row`] and [`magnitudes`] fused pixel by pixel, for targets without SIMD
+/// (the Cortex-M7): each pixel's eight neighbours are read once and its gradient,
+/// magnitude, sector, maximum and histogram count are done in one pass, with the same
+/// expressions in the same order, so the same bits (tested against [`gradient_row`]).
+#[cfg_attr(not(any(target_arch = "arm", test)), allow(dead_code))]
+fn gradient_row_scalar(
+    rows: (&[u32], &[u32], &[u32]),
+    row: &mut [u32],
+    srow: &mut [u8],
+    max_bits: &mut u32,
+    hist: Option<&mut [u32]>,
+) {
+    match hist {
+        Some(h) => fused_row::<true>(rows, row, srow, max_bits, h),
+        None => fused_row::<false>(rows, row, srow, max_bits, &mut []),
+    }
+}
+
+/// One pixel of [`gradient_row_scalar`] from its eight neighbours' values.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn fused_pixel<const H: bool>(
+    (a0, a1, a2): (f32, f32, f32),
+    (m0, m2): (f32, f32),
+    (b0, b1, b2): (f32, f32, f32),
+    o: &mut u32,
+    e: &mut u8,
+    max_bits: &mut u32,
+    hist: &mut [u32],
+) {
+    let gx = (a2 + 2.0 * m2 + b2) - (a0 + 2.0 * m0 + b0);
+    let gy = (b0 + 2.0 * b1 + b2) - (a0 + 2.0 * a1 + a2);
+    let mag = math::sqrt(gx * gx + gy * gy);
+    let mag = if mag >= MAG_MIN { mag } else { 0.0 };
+    let (sb, wq) = sector(gx, gy);
+    let v = (mag.to_bits() & !WMASK) | wq;
+    *o = v;
+    *e = sb | (wq >> (WBITS - 6)) as u8;
+    *max_bits = (*max_bits).max(v & !WMASK);
+    if H {
+        if let Some(c) = hist.get_mut((v >> 23) as usize & 0xFF) {
+            *c += 1;
+        }
+    }
+}
+
+fn fused_row<const H: bool>(
+    (above, mid, below): (&[u32], &[u32], &[u32]),
+    row: &mut [u32],
+    srow: &mut [u8],
+    max_bits: &mut u32,
+    hist: &mut [u32],
+) {
+    let w = row.len();
+    if w < 3 || above.len() < w || mid.len() < w || below.len() < w || srow.len() < w {
+        return;
+    }
+    let at = |r: &[u32], x: usize| r.get(x).map_or(0.0, |&v| f(v));
+    // the two border columns replicate their neighbour
+    for (x, xl, xr) in [(0, 0, 1), (w - 1, w - 2, w - 1)] {
+        let t = (at(above, xl), at(above, x), at(above, xr));
+        let m = (at(mid, xl), at(mid, xr));
+        let b = (at(below, xl), at(below, x), at(below, xr));
+        if let (Some(o), Some(e)) = (row.get_mut(x), srow.get_mut(x)) {
+            fused_pixel::<H>(t, m, b, o, e, max_bits, hist);
+        }
+    }
+    let outs = row
+        .get_mut(1..w - 1)
+        .unwrap_or(&mut [])
+        .iter_mut()
+        .zip(srow.get_mut(1..w - 1).unwrap_or(&mut []).iter_mut());
+    let ins = above.windows(3).zip(mid.windows(3)).zip(below.windows(3));
+    for ((o, e), ((ta, tm), tb)) in outs.zip(ins) {
+        let (&[a0, a1, a2], &[m0, _, m2], &[b0, b1, b2]) = (ta, tm, tb) else {
+            continue;
+        };
+        fused_pixel::<H>(
+            (f(a0), f(a1), f(a2)),
+            (f(m0), f(m2)),
+            (f(b0), f(b1), f(b2)),
+            o,
+            e,
+            max_bits,
+            hist,
+        );
+    }
 }
 
 /// Non-maximum suppression of one inner row (skimage's bilinear rule), before the
@@ -2539,6 +2664,50 @@ mod tests {
             canny(&img, W, H, &p, &mut words, &mut edges),
             Err(CannyError::BadSigma { .. })
         ));
+    }
+
+    #[test]
+    fn scalar_gradient_row_matches_the_vector_row() {
+        // random smoothed rows (flat stretches included, so zero and tiny gradients
+        // occur), with and without the histogram: the same words, bytes, maximum and
+        // counts
+        const WW: usize = 41;
+        let mut s = 4242u32;
+        let mut rnd = || {
+            s = s.wrapping_mul(1103515245).wrapping_add(12345);
+            s >> 8
+        };
+        for i in 0..400 {
+            let mut r = [[0u32; WW]; 3];
+            for row in r.iter_mut() {
+                let mut v = (rnd() % 200) as f32;
+                for x in row.iter_mut() {
+                    if rnd() % 3 != 0 {
+                        v += (rnd() % 64) as f32 / 8.0 - 4.0 + (rnd() % 7) as f32 * 1e-4;
+                    }
+                    *x = v.to_bits();
+                }
+            }
+            let rows = (&r[0][..], &r[1][..], &r[2][..]);
+            let (mut gx, mut gy) = ([0u32; WW], [0u32; WW]);
+            let (mut o1, mut o2) = ([0u32; WW], [0u32; WW]);
+            let (mut s1, mut s2) = ([0u8; WW], [0u8; WW]);
+            let (mut m1, mut m2) = (i as u32, i as u32);
+            let (mut h1, mut h2) = ([0u32; 256], [0u32; 256]);
+            let with = i % 2 == 0;
+            gradient_row(
+                rows,
+                &mut gx,
+                &mut gy,
+                &mut o1,
+                &mut s1,
+                &mut m1,
+                with.then_some(&mut h1[..]),
+            );
+            gradient_row_scalar(rows, &mut o2, &mut s2, &mut m2, with.then_some(&mut h2[..]));
+            assert_eq!((o1, s1, m1), (o2, s2, m2));
+            assert_eq!(h1, h2);
+        }
     }
 
     #[test]
