@@ -1547,13 +1547,25 @@ fn hysteresis_with<const ALONG: bool>(edges: &mut [u8], w: usize, stack: &mut [u
     }
     // branch-free, so it vectorises: edges stay, and so do the weak pixels no chain
     // reached (state WEAK, for the Hough stage's line hysteresis); the rest is 0
-    let mut count = 0u32;
     // (no STRONG-only byte is left: every strong pixel seeded a chain, so the states
     // are 0, WEAK or EDGE, and bit 6 tells the kept ones; EDGE is the top state)
-    for e in edges.iter_mut() {
-        count += (*e >= EDGE) as u32;
-        *e = if *e & WEAK != 0 { *e } else { 0 };
+    let mut count = 0u32;
+    let mut finish = |g: &mut [u8]| {
+        for e in g.iter_mut() {
+            count += (*e >= EDGE) as u32;
+            *e = if *e & WEAK != 0 { *e } else { 0 };
+        }
+    };
+    // on the Cortex-M (no SIMD) a word of four 0 bytes is skipped with one test
+    #[cfg(target_arch = "arm")]
+    for g in edges.chunks_mut(4) {
+        if <[u8; 4]>::try_from(&*g).is_ok_and(|b| u32::from_ne_bytes(b) == 0) {
+            continue;
+        }
+        finish(g);
     }
+    #[cfg(not(target_arch = "arm"))]
+    finish(edges);
     count
 }
 
@@ -1880,6 +1892,21 @@ fn gradient_half(
 /// STRONG; branch-free, so it vectorises.
 #[inline]
 fn classify(sec: &mut [u8], mags: &[u32], low: f32, high: f32) {
+    // on the Cortex-M (no SIMD) four bytes that are all 0 (no local maximum: most of a
+    // frame) are skipped with one word test; the bytes themselves follow the same rule
+    #[cfg(target_arch = "arm")]
+    for (g, mg) in sec.chunks_mut(4).zip(mags.chunks(4)) {
+        if <[u8; 4]>::try_from(&*g).is_ok_and(|b| u32::from_ne_bytes(b) == 0) {
+            continue;
+        }
+        classify_bytes(g, mg, low, high);
+    }
+    #[cfg(not(target_arch = "arm"))]
+    classify_bytes(sec, mags, low, high);
+}
+
+#[inline(always)]
+fn classify_bytes(sec: &mut [u8], mags: &[u32], low: f32, high: f32) {
     for (e, &v) in sec.iter_mut().zip(mags.iter()) {
         let m = mag_of(v);
         // "skip when m < low", as the per-pixel rule: a NaN `low` keeps every maximum
