@@ -418,24 +418,72 @@ fn accumulate<const ROBUST: bool, const CHECK: bool>(
     }
     let step = LANES as f32 * dx;
     let chunks = n / LANES;
-    for c in 0..chunks {
-        let o = c * LANES;
-        let (r8, l8) = (&right[o..o + LANES], &left[o..o + LANES]);
-        let (u8, d8, t8) = (&up[o..o + LANES], &dn[o..o + LANES], &d[o..o + LANES]);
-        let base = fidx(c) * step;
-        for l in 0..LANES {
-            let xs = lane_x[l] + base;
-            let gx = 0.25 * (f32::from_bits(r8[l]) - f32::from_bits(l8[l]));
-            let gy = 0.25 * (f32::from_bits(d8[l]) - f32::from_bits(u8[l]));
-            let gt = f32::from_bits(t8[l]);
-            pixel::<ROBUST, CHECK>(&mut acc, l, xs, gx, gy, gt, inv_c2);
+    #[cfg(not(target_arch = "arm"))]
+    {
+        for c in 0..chunks {
+            let o = c * LANES;
+            let (r8, l8) = (&right[o..o + LANES], &left[o..o + LANES]);
+            let (u8, d8, t8) = (&up[o..o + LANES], &dn[o..o + LANES], &d[o..o + LANES]);
+            let base = fidx(c) * step;
+            for l in 0..LANES {
+                let xs = lane_x[l] + base;
+                let gx = 0.25 * (f32::from_bits(r8[l]) - f32::from_bits(l8[l]));
+                let gy = 0.25 * (f32::from_bits(d8[l]) - f32::from_bits(u8[l]));
+                let gt = f32::from_bits(t8[l]);
+                pixel::<ROBUST, CHECK>(&mut acc, l, xs, gx, gy, gt, inv_c2);
+            }
+        }
+        for i in chunks * LANES..n {
+            let xs = x0 + fidx(i) * dx;
+            let gx = 0.25 * (f32::from_bits(right[i]) - f32::from_bits(left[i]));
+            let gy = 0.25 * (f32::from_bits(dn[i]) - f32::from_bits(up[i]));
+            pixel::<ROBUST, CHECK>(&mut acc, 0, xs, gx, gy, f32::from_bits(d[i]), inv_c2);
         }
     }
-    for i in chunks * LANES..n {
-        let xs = x0 + fidx(i) * dx;
-        let gx = 0.25 * (f32::from_bits(right[i]) - f32::from_bits(left[i]));
-        let gy = 0.25 * (f32::from_bits(dn[i]) - f32::from_bits(up[i]));
-        pixel::<ROBUST, CHECK>(&mut acc, 0, xs, gx, gy, f32::from_bits(d[i]), inv_c2);
+    // on the Cortex-M (no SIMD) the 4 x 15 running sums cannot stay in registers across
+    // the lanes: one lane at a time keeps its 15 in registers. Each lane's sums receive
+    // the same pixels in the same order (and lane 0 the tail after them), so the sums
+    // are the same bits.
+    #[cfg(target_arch = "arm")]
+    {
+        lane_sums::<ROBUST, CHECK, 0>(
+            (right, left, up, dn, d),
+            (lane_x[0], step),
+            inv_c2,
+            &mut acc,
+        );
+        lane_sums::<ROBUST, CHECK, 1>(
+            (right, left, up, dn, d),
+            (lane_x[1], step),
+            inv_c2,
+            &mut acc,
+        );
+        lane_sums::<ROBUST, CHECK, 2>(
+            (right, left, up, dn, d),
+            (lane_x[2], step),
+            inv_c2,
+            &mut acc,
+        );
+        lane_sums::<ROBUST, CHECK, 3>(
+            (right, left, up, dn, d),
+            (lane_x[3], step),
+            inv_c2,
+            &mut acc,
+        );
+        let mut a = [0f32; NACC];
+        for (k, s) in a.iter_mut().enumerate() {
+            *s = acc.get(k).map_or(0.0, |r| r[0]);
+        }
+        for i in chunks * LANES..n {
+            let xs = x0 + fidx(i) * dx;
+            let at = |r: &[u32]| r.get(i).map_or(0.0, |&v| f32::from_bits(v));
+            let gx = 0.25 * (at(right) - at(left));
+            let gy = 0.25 * (at(dn) - at(up));
+            add_terms::<ROBUST, CHECK>(&mut a, terms::<ROBUST, CHECK>(xs, gx, gy, at(d), inv_c2));
+        }
+        for (r, &v) in acc.iter_mut().zip(a.iter()) {
+            r[0] = v;
+        }
     }
     let mut s = [0f32; NACC];
     for (t, a) in s.iter_mut().zip(acc.iter()) {
@@ -464,6 +512,7 @@ fn accumulate<const ROBUST: bool, const CHECK: bool>(
 }
 
 #[inline(always)]
+#[cfg_attr(target_arch = "arm", allow(dead_code))]
 fn pixel<const ROBUST: bool, const CHECK: bool>(
     acc: &mut [[f32; LANES]; NACC],
     l: usize,
@@ -510,6 +559,108 @@ fn pixel<const ROBUST: bool, const CHECK: bool>(
         acc[13][l] += w;
     }
     acc[14][l] += w * gt * gt;
+}
+
+/// One pixel's increments of the row's running sums, in the order of [`NACC`]: the
+/// Cortex-M path's copy of [`pixel`]'s expressions (x86 keeps `pixel`'s direct form,
+/// which it vectorises better; the test `terms_are_pixels_increments` holds the two to
+/// the same bits).
+#[cfg_attr(not(any(target_arch = "arm", test)), allow(dead_code))]
+#[inline(always)]
+fn terms<const ROBUST: bool, const CHECK: bool>(
+    xs: f32,
+    gx: f32,
+    gy: f32,
+    gt: f32,
+    inv_c2: f32,
+) -> [f32; NACC] {
+    // NaN anywhere (tainted or outside) makes the pixel unusable
+    let ok = !CHECK || !(gx.is_nan() || gy.is_nan() || gt.is_nan());
+    let gx = if ok { gx } else { 0.0 };
+    let gy = if ok { gy } else { 0.0 };
+    let gt = if ok { gt } else { 0.0 };
+    let w = match (ok, ROBUST) {
+        (false, _) => 0.0,
+        (true, true) => robust_weight(gt, inv_c2),
+        (true, false) => 1.0,
+    };
+    let wgx = w * gx;
+    let wgy = w * gy;
+    let qxx = wgx * gx;
+    let qxy = wgx * gy;
+    let qyy = wgy * gy;
+    let rx = wgx * gt;
+    let ry = wgy * gt;
+    let x2 = xs * xs;
+    [
+        qxx,
+        xs * qxx,
+        x2 * qxx,
+        qxy,
+        xs * qxy,
+        x2 * qxy,
+        qyy,
+        xs * qyy,
+        x2 * qyy,
+        rx,
+        xs * rx,
+        ry,
+        xs * ry,
+        w,
+        w * gt * gt,
+    ]
+}
+
+/// Five rows of one pass: S(x+1), S(x−1), S(y−1), S(y+1), D, from the row's first inner
+/// pixel.
+type Rows5<'a> = (&'a [u32], &'a [u32], &'a [u32], &'a [u32], &'a [u32]);
+
+/// Adds one pixel's [`terms`] to a lane's running sums (Σw only when it is kept).
+#[cfg_attr(not(any(target_arch = "arm", test)), allow(dead_code))]
+#[inline(always)]
+fn add_terms<const ROBUST: bool, const CHECK: bool>(a: &mut [f32; NACC], t: [f32; NACC]) {
+    for (k, (s, v)) in a.iter_mut().zip(t).enumerate() {
+        if k != 13 || ROBUST || CHECK {
+            *s += v;
+        }
+    }
+}
+
+/// Lane `L`'s running sums over the row's whole chunks (the Cortex-M path of
+/// [`accumulate`]): pixel `c·LANES + L` of each chunk c, in order.
+#[cfg_attr(not(target_arch = "arm"), allow(dead_code))]
+#[inline(always)]
+fn lane_sums<const ROBUST: bool, const CHECK: bool, const L: usize>(
+    (right, left, up, dn, d): Rows5<'_>,
+    (lx, step): (f32, f32),
+    inv_c2: f32,
+    acc: &mut [[f32; LANES]; NACC],
+) {
+    let mut a = [0f32; NACC];
+    let rows = (right.chunks_exact(LANES).zip(left.chunks_exact(LANES)))
+        .zip(up.chunks_exact(LANES).zip(dn.chunks_exact(LANES)))
+        .zip(d.chunks_exact(LANES));
+    for (c, (((r, l), (u, dv)), t)) in rows.enumerate() {
+        let (Ok(r), Ok(l), Ok(u), Ok(dv), Ok(t)) = (
+            <&[u32; LANES]>::try_from(r),
+            <&[u32; LANES]>::try_from(l),
+            <&[u32; LANES]>::try_from(u),
+            <&[u32; LANES]>::try_from(dv),
+            <&[u32; LANES]>::try_from(t),
+        ) else {
+            continue;
+        };
+        let xs = lx + fidx(c) * step;
+        let gx = 0.25 * (f32::from_bits(r[L]) - f32::from_bits(l[L]));
+        let gy = 0.25 * (f32::from_bits(dv[L]) - f32::from_bits(u[L]));
+        add_terms::<ROBUST, CHECK>(
+            &mut a,
+            terms::<ROBUST, CHECK>(xs, gx, gy, f32::from_bits(t[L]), inv_c2),
+        );
+    }
+    for (r, &v) in acc.iter_mut().zip(a.iter()) {
+        r[L] = v;
+    }
 }
 
 /// Linear polynomial c1 + cx·x + cy·y as (c1, cx, cy).
@@ -817,6 +968,33 @@ mod tests {
     use super::*;
     use crate::test_buf::TestBuf;
     use core::sync::atomic::{AtomicUsize, Ordering};
+
+    #[test]
+    fn terms_are_pixels_increments() {
+        // random pixels (NaN, zero and robust weights included), through `pixel` into a
+        // lane and through `terms` + `add_terms`: the same running sums, bit for bit
+        fn run<const R: bool, const C: bool>() {
+            let mut s = 99u32;
+            let mut rnd = || {
+                s = s.wrapping_mul(1103515245).wrapping_add(12345);
+                ((s >> 8) % 2001) as f32 / 100.0 - 10.0
+            };
+            let mut acc = [[0f32; LANES]; NACC];
+            let mut a = [0f32; NACC];
+            for i in 0..2000 {
+                let (xs, gx, gy) = (rnd() / 10.0, rnd(), rnd());
+                let gt = if C && i % 37 == 0 { f32::NAN } else { rnd() };
+                pixel::<R, C>(&mut acc, 2, xs, gx, gy, gt, 0.02);
+                add_terms::<R, C>(&mut a, terms::<R, C>(xs, gx, gy, gt, 0.02));
+            }
+            for (k, row) in acc.iter().enumerate() {
+                assert_eq!(row[2].to_bits(), a[k].to_bits(), "sum {k} ({R}, {C})");
+            }
+        }
+        run::<true, true>();
+        run::<false, true>();
+        run::<false, false>();
+    }
 
     /// Eight-pixel steps resampled on the vector path (counted in tests only).
     pub static VECTOR_STEPS: AtomicUsize = AtomicUsize::new(0);
