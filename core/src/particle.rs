@@ -491,7 +491,7 @@ pub struct FilterConfig {
 
 impl FilterConfig {
     #[inline]
-    fn clamp_len(&self, l: f32) -> f32 {
+    pub(crate) fn clamp_len(&self, l: f32) -> f32 {
         let lo = floor_sigma(self.min_half_len);
         let hi = if self.max_half_len > lo {
             self.max_half_len

@@ -217,6 +217,10 @@ impl TrackParams {
 
     fn filter_config(&self, width: usize, height: usize) -> FilterConfig {
         let deg = core::f32::consts::PI / 180.0;
+        // no line longer than the frame's diagonal: that caps the shortest one too (a
+        // `min_length` beyond the diagonal would otherwise force every particle, and the
+        // reported track, to reach far outside the frame)
+        let max_half_len = 0.5 * math::hypot(width as f32, height as f32);
         FilterConfig {
             particles: self.particles as usize,
             alpha: self.alpha,
@@ -232,8 +236,8 @@ impl TrackParams {
             },
             sigma_obs: self.sigma_obs,
             det_len_obs: self.det_len_obs,
-            min_half_len: 0.5 * self.min_length,
-            max_half_len: 0.5 * math::hypot(width as f32, height as f32),
+            min_half_len: (0.5 * self.min_length).min(max_half_len),
+            max_half_len,
         }
     }
 }
@@ -1812,6 +1816,23 @@ mod tests {
             let c = pool.step(&w, &still(), &dets[32..], &q, 1, &mut out);
             assert_eq!(c.replaced, 0, "{c:?}");
         }
+    }
+
+    #[test]
+    fn a_min_length_beyond_the_diagonal_is_capped_by_it() {
+        // found by the fuzzer: track.min_length = 479 on a 64x48 frame made every
+        // particle, and the reported track, 480 px long
+        let p = TrackParams {
+            min_length: 479.0,
+            ..TrackParams::DEFAULT
+        };
+        let c = p.filter_config(64, 48);
+        assert_eq!(c.max_half_len, 40.0);
+        assert_eq!(c.min_half_len, 40.0);
+        assert!(c.clamp_len(300.0) <= 40.0);
+        // the default is untouched
+        let d = TrackParams::DEFAULT.filter_config(340, 185);
+        assert_eq!(d.min_half_len, 15.0);
     }
 
     #[test]
