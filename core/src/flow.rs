@@ -616,6 +616,20 @@ pub const fn scratch_bytes(w: usize, h: usize) -> usize {
     }
 }
 
+/// The phases of one [`Flow::estimate`], in order, as [`Flow::estimate_probed`] reports
+/// them (an estimate refused at once reports none).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FlowPhase {
+    /// The pyramid is built (level 0 smoothed, level 1 despeckled or reduced, the rest
+    /// reduced).
+    Pyramid,
+    /// The starting point is chosen (identity or the warm start, two passes on the top
+    /// level) and the full-resolution blocks are selected.
+    Start,
+    /// Pyramid level `k`'s iterations (passes and solves) are done.
+    Level(u8),
+}
+
 /// The estimator's persistent state (small; frames live in the pipeline).
 #[derive(Debug, Clone)]
 pub struct Flow {
@@ -752,6 +766,21 @@ impl Flow {
         words: &mut [u32],
         bytes: &mut [u8],
     ) -> Motion {
+        self.estimate_probed(prev, cur, params, words, bytes, |_| {})
+    }
+
+    /// [`Flow::estimate`] with `probe` called after each phase of the estimate (see
+    /// [`FlowPhase`]): a profiler's hook (the Cortex-M7 firmware reads its instruction
+    /// clock there). `estimate` is this with an empty closure.
+    pub fn estimate_probed<F: FnMut(FlowPhase)>(
+        &mut self,
+        prev: ImageView<'_, u8>,
+        cur: ImageView<'_, u8>,
+        params: &FlowParams,
+        words: &mut [u32],
+        bytes: &mut [u8],
+        mut probe: F,
+    ) -> Motion {
         let size = (cur.width(), cur.height());
         if size != self.size {
             self.since_good = u32::MAX;
@@ -764,7 +793,15 @@ impl Flow {
                 .flatten(),
         };
         let result = if params.enabled {
-            estimate_with(prev, cur, &Config::of(params), warm, words, bytes)
+            estimate_with(
+                prev,
+                cur,
+                &Config::of(params),
+                warm,
+                words,
+                bytes,
+                &mut probe,
+            )
         } else {
             Err((NoMotion::Unavailable, FlowReport::EMPTY))
         };
@@ -816,7 +853,7 @@ pub fn one_step(
         max_misfit: params.max_misfit,
         ..FlowParams::THESIS
     });
-    match estimate_with(prev, cur, &cfg, None, words, bytes) {
+    match estimate_with(prev, cur, &cfg, None, words, bytes, &mut |_| {}) {
         Ok((map, report)) => Ok((report.thesis, map, report)),
         Err((reason, _)) => Err(reason),
     }
@@ -949,13 +986,14 @@ fn choose_blocks<'a>(
     select::select(l1, lw1, lh1, w0, h0, fraction, region).map(|(m, _)| m)
 }
 
-fn estimate_with(
+fn estimate_with<F: FnMut(FlowPhase)>(
     prev: ImageView<'_, u8>,
     cur: ImageView<'_, u8>,
     cfg: &Config,
     warm: Option<Affine>,
     words: &mut [u32],
     bytes: &mut [u8],
+    probe: &mut F,
 ) -> Outcome {
     let mut report = FlowReport::EMPTY;
     let (w, h) = (cur.width(), cur.height());
@@ -1022,6 +1060,7 @@ fn estimate_with(
             pyramid::reduce(src, sw, sh, dst, ring);
         }
     }
+    probe(FlowPhase::Pyramid);
     // without a saturation level or speck marks no pixel is tainted
     let tainted = cfg.saturation.is_some() || (despeckle && finest == 0 && cfg.speck_level > 0);
     let plane = |k: usize| {
@@ -1068,6 +1107,7 @@ fn estimate_with(
         choose_blocks(0, finest, levels, fraction, &layout, planes, sel0),
         choose_blocks(1, finest, levels, fraction, &layout, planes, sel1),
     ];
+    probe(FlowPhase::Start);
     // 3. coarse to fine
     let mut robust = report.warm_started;
     let mut last = Step::Fail(NoMotion::Blank);
@@ -1160,6 +1200,7 @@ fn estimate_with(
                 break;
             }
         }
+        probe(FlowPhase::Level(k as u8));
     }
     let last = match last {
         // the last system must pin the motion down (a first solve may pass at 4×)

@@ -597,6 +597,45 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
         phases[4] / p
     );
 
+    // motion's phases, from a second estimator that keeps the pipeline's state
+    let msteps = std::fs::read_to_string(out_dir.join("motion_steps.csv")).unwrap();
+    let mut msum = [0u64; 8];
+    let mut mrows = 0u64;
+    for row in msteps.lines().skip(1) {
+        let v: Vec<u64> = row.split(',').map(|x| x.parse().unwrap()).collect();
+        assert_eq!(v.len(), 9, "{row}");
+        let parts: u64 = v[1..7].iter().sum();
+        assert!(
+            parts.abs_diff(v[7]) <= v[7] / 50 + 2_000,
+            "motion phases {parts} vs the whole estimate {}: {row}",
+            v[7]
+        );
+        assert!(
+            v[7].abs_diff(v[8]) <= v[8] / 20 + 4_000,
+            "the profile's estimate {} vs the pipeline's motion stage {} (its state has \
+             drifted from the pipeline's): {row}",
+            v[7],
+            v[8]
+        );
+        for (s, &x) in msum.iter_mut().zip(&v[1..9]) {
+            *s += x;
+        }
+        mrows += 1;
+    }
+    assert!(mrows > 0, "no motion profile rows");
+    let m = |i: usize| msum[i] / mrows;
+    eprintln!(
+        "motion phases per profiled frame (mean): pyramid {}, start {}, level 0 {}, level 1 {}, level 2 {}, level 3 {}; whole {}, stage {}",
+        m(0),
+        m(1),
+        m(2),
+        m(3),
+        m(4),
+        m(5),
+        m(6),
+        m(7)
+    );
+
     // memory: statics and the measured stack fit the 1 MiB the linker was given
     let state = report_value(&stdout, "state_bytes");
     let stack = report_value(&stdout, "stack_bytes");

@@ -15,7 +15,8 @@
 //! Arguments (QEMU `-semihosting-config ...,arg=...`; the first is the program name):
 //! `CLIP.y4m OUT_DIR [bg=BACKGROUND.y4m] [seed=N] [frames=N] [profile=N]
 //! [set=section.field=value]...`; `profile=N` times the detector's steps every N-th
-//! frame into `OUT/detect_steps.csv` (see [`profile`]).
+//! frame into `OUT/detect_steps.csv`, and motion's phases into `OUT/motion_steps.csv`
+//! (see [`profile`]).
 //!
 //! See `docs/target.md` for the QEMU command line and the figures.
 
@@ -98,6 +99,10 @@ static mut PROFILE_WORDS: MaybeUninit<[u32; SCR]> = MaybeUninit::uninit();
 #[link_section = ".extram.profile_bytes"]
 #[allow(unsafe_code)]
 static mut PROFILE_BYTES: MaybeUninit<[u8; PIX]> = MaybeUninit::uninit();
+/// The motion profile's copy of the previous preprocessed frame, in external RAM.
+#[link_section = ".extram.profile_prev"]
+#[allow(unsafe_code)]
+static mut PROFILE_PREV: MaybeUninit<[u8; PIX]> = MaybeUninit::uninit();
 
 #[entry]
 fn main() -> ! {
@@ -134,10 +139,11 @@ fn main() -> ! {
     let frame_buf: &'static mut [u8; FRAME_BYTES] = frame_cell.write([0; FRAME_BYTES]);
     #[allow(unsafe_code, clippy::deref_addrof)]
     // SAFETY: as for `FRAME`: named only here, in code that runs once.
-    let (prof_words, prof_bytes, io) = unsafe {
+    let (prof_words, prof_bytes, prof_prev, io) = unsafe {
         (
             (*(&raw mut PROFILE_WORDS)).write([0; SCR]),
             (*(&raw mut PROFILE_BYTES)).write([0; PIX]),
+            (*(&raw mut PROFILE_PREV)).write([0; PIX]),
             (*(&raw mut IO)).write([0; IO_CHUNKS * IO_CHUNK]),
         )
     };
@@ -197,6 +203,12 @@ fn main() -> ! {
     if let Some(f) = steps.as_mut() {
         f.line("frame,canny,hough,gabor,segments,detect_stage,smooth,gradient,thresholds,classify,hysteresis");
     }
+    let mut msteps = (args.profile_every > 0)
+        .then(|| FileOut::create(&Path::join(dir, "motion_steps.csv"), io_buf()));
+    if let Some(f) = msteps.as_mut() {
+        f.line("frame,pyramid,start,level0,level1,level2,level3,whole,motion_stage");
+    }
+    let mut mprof = profile::MotionProfile::new();
 
     let mut stack_used = setup_stack.high_water().used;
     let mut step_stack = StageStack::default();
@@ -235,8 +247,8 @@ fn main() -> ! {
             split.other,
             split.total
         ));
+        let (w, h) = (out.width, out.height);
         if let Some(f) = steps.as_mut().filter(|_| frames % args.profile_every == 0) {
-            let (w, h) = (out.width, out.height);
             let Ok(img) = ImageView::new(pipe.preprocessed(), w, h) else {
                 fail("preprocessed frame has the wrong size")
             };
@@ -258,6 +270,30 @@ fn main() -> ! {
                 c[4]
             ));
         }
+        if args.profile_every > 0 {
+            // every frame, so that the profile's estimator keeps the pipeline's state
+            let p = &pipe.params().flow;
+            let m = mprof.estimate(
+                pipe.preprocessed(),
+                w,
+                h,
+                p,
+                prof_prev,
+                prof_words,
+                prof_bytes,
+                &clock,
+            );
+            if let (Some(f), Some(m)) = (
+                msteps.as_mut().filter(|_| frames % args.profile_every == 0),
+                m,
+            ) {
+                let [a, b, l0, l1, l2, l3] = m.phases;
+                f.fmt(format_args!(
+                    "{},{},{},{},{},{},{},{},{}\n",
+                    frames, a, b, l0, l1, l2, l3, m.whole, split.stage[1]
+                ));
+            }
+        }
         for (s, x) in sum.stage.iter_mut().zip(split.stage) {
             *s += x;
         }
@@ -271,6 +307,9 @@ fn main() -> ! {
     dets.finish();
     motion.finish();
     instr.finish();
+    if let Some(f) = msteps {
+        f.finish();
+    }
     if let Some(f) = steps {
         f.finish();
     }

@@ -11,6 +11,7 @@
 //! would show.
 
 use snowline_core::detect::DetectParams;
+use snowline_core::flow::{Flow, FlowParams, FlowPhase};
 use snowline_core::image::ImageView;
 use snowline_core::{canny, gabor, hough};
 
@@ -74,5 +75,91 @@ pub fn detect_split(
         gabor: clock.instructions(t2, t3),
         segments: segs.len() as u64,
         canny_phases,
+    }
+}
+
+/// Instructions of one motion estimate's phases ([`FlowPhase`] order: pyramid, start,
+/// levels 0..=3, each 0 when the level was not visited) and of the whole estimate.
+#[derive(Default, Clone, Copy)]
+pub struct MotionSplit {
+    /// Pyramid, start, level 0, 1, 2, 3.
+    pub phases: [u64; 6],
+    /// The whole estimate.
+    pub whole: u64,
+}
+
+/// A second motion estimator fed the frames the pipeline preprocessed, every frame, so
+/// that its state (the warm start) and its estimates are the pipeline's, timed phase by
+/// phase (`Flow::estimate_probed`).
+pub struct MotionProfile {
+    flow: Flow,
+    have_prev: bool,
+}
+
+impl MotionProfile {
+    pub const fn new() -> Self {
+        Self {
+            flow: Flow::new(),
+            have_prev: false,
+        }
+    }
+
+    /// Estimates the motion from `prev` (the previous call's frame) to `cur` and keeps
+    /// `cur` in `prev` for the next call; `None` on the first frame.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(never)]
+    pub fn estimate(
+        &mut self,
+        cur: &[u8],
+        w: usize,
+        h: usize,
+        p: &FlowParams,
+        prev: &mut [u8],
+        words: &mut [u32],
+        bytes: &mut [u8],
+        clock: &Clock,
+    ) -> Option<MotionSplit> {
+        let n = w * h;
+        let mut split = None;
+        if self.have_prev {
+            if let (Ok(a), Ok(b)) = (
+                ImageView::new(prev.get(..n)?, w, h),
+                ImageView::new(cur, w, h),
+            ) {
+                let mut marks = [None::<u32>; 6];
+                let t0 = clock.now();
+                let _ = self.flow.estimate_probed(a, b, p, words, bytes, |ph| {
+                    let i = match ph {
+                        FlowPhase::Pyramid => 0,
+                        FlowPhase::Start => 1,
+                        FlowPhase::Level(k) => 2 + k as usize,
+                    };
+                    if let Some(m) = marks.get_mut(i) {
+                        *m = Some(clock.now());
+                    }
+                });
+                let t1 = clock.now();
+                let mut s = MotionSplit {
+                    whole: clock.instructions(t0, t1),
+                    ..MotionSplit::default()
+                };
+                // the levels run coarse to fine, after the start
+                let mut from = t0;
+                for i in [0usize, 1, 5, 4, 3, 2] {
+                    if let (Some(m), Some(d)) = (marks[i], s.phases.get_mut(i)) {
+                        *d = clock.instructions(from, m);
+                        from = m;
+                    }
+                }
+                split = Some(s);
+            }
+        }
+        if let Some(dst) = prev.get_mut(..n) {
+            if let Some(src) = cur.get(..n) {
+                dst.copy_from_slice(src);
+                self.have_prev = true;
+            }
+        }
+        split
     }
 }
