@@ -620,8 +620,12 @@ pub const fn scratch_bytes(w: usize, h: usize) -> usize {
 /// them (an estimate refused at once reports none).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FlowPhase {
-    /// The pyramid is built (level 0 smoothed, level 1 despeckled or reduced, the rest
-    /// reduced).
+    /// Level 0 is smoothed (both frames; only when level 0 is solved or level 1 is
+    /// reduced from it).
+    Smoothed,
+    /// Level 1 is built (despeckled from the frames, or reduced from level 0).
+    Level1Built,
+    /// The pyramid is built (the coarser levels reduced).
     Pyramid,
     /// The starting point is chosen (identity or the warm start, two passes on the top
     /// level) and the full-resolution blocks are selected.
@@ -1032,6 +1036,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
             ring,
             bytes,
         );
+        probe(FlowPhase::Smoothed);
     }
     for k in 1..levels {
         let (lw, lh) = layout.dims[k];
@@ -1058,6 +1063,9 @@ fn estimate_with<F: FnMut(FlowPhase)>(
         } else {
             let src = &lo[layout.offset[k - 1]..layout.offset[k - 1] + sw * sh];
             pyramid::reduce(src, sw, sh, dst, ring);
+        }
+        if k == 1 {
+            probe(FlowPhase::Level1Built);
         }
     }
     probe(FlowPhase::Pyramid);

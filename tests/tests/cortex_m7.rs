@@ -599,25 +599,25 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
 
     // motion's phases, from a second estimator that keeps the pipeline's state
     let msteps = std::fs::read_to_string(out_dir.join("motion_steps.csv")).unwrap();
-    let mut msum = [0u64; 8];
+    let mut msum = [0u64; 10];
     let mut mrows = 0u64;
     for row in msteps.lines().skip(1) {
         let v: Vec<u64> = row.split(',').map(|x| x.parse().unwrap()).collect();
-        assert_eq!(v.len(), 9, "{row}");
-        let parts: u64 = v[1..7].iter().sum();
+        assert_eq!(v.len(), 11, "{row}");
+        let parts: u64 = v[1..9].iter().sum();
         assert!(
-            parts.abs_diff(v[7]) <= v[7] / 50 + 2_000,
+            parts.abs_diff(v[9]) <= v[9] / 50 + 2_000,
             "motion phases {parts} vs the whole estimate {}: {row}",
-            v[7]
+            v[9]
         );
         assert!(
-            v[7].abs_diff(v[8]) <= v[8] / 20 + 4_000,
+            v[9].abs_diff(v[10]) <= v[10] / 20 + 4_000,
             "the profile's estimate {} vs the pipeline's motion stage {} (its state has \
              drifted from the pipeline's): {row}",
-            v[7],
-            v[8]
+            v[9],
+            v[10]
         );
-        for (s, &x) in msum.iter_mut().zip(&v[1..9]) {
+        for (s, &x) in msum.iter_mut().zip(&v[1..11]) {
             *s += x;
         }
         mrows += 1;
@@ -625,7 +625,7 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
     assert!(mrows > 0, "no motion profile rows");
     let m = |i: usize| msum[i] / mrows;
     eprintln!(
-        "motion phases per profiled frame (mean): pyramid {}, start {}, level 0 {}, level 1 {}, level 2 {}, level 3 {}; whole {}, stage {}",
+        "motion phases per profiled frame (mean): level-0 smoothing {}, level-1 build {}, coarser levels {}, start {}, level 0 {}, level 1 {}, level 2 {}, level 3 {}; whole {}, stage {}",
         m(0),
         m(1),
         m(2),
@@ -633,7 +633,9 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
         m(4),
         m(5),
         m(6),
-        m(7)
+        m(7),
+        m(8),
+        m(9)
     );
 
     // memory: statics and the measured stack fit the 1 MiB the linker was given

@@ -206,7 +206,7 @@ fn main() -> ! {
     let mut msteps = (args.profile_every > 0)
         .then(|| FileOut::create(&Path::join(dir, "motion_steps.csv"), io_buf()));
     if let Some(f) = msteps.as_mut() {
-        f.line("frame,pyramid,start,level0,level1,level2,level3,whole,motion_stage");
+        f.line("frame,smooth0,build1,reduce,start,level0,level1,level2,level3,whole,motion_stage");
     }
     let mut mprof = profile::MotionProfile::new();
 
@@ -287,10 +287,10 @@ fn main() -> ! {
                 msteps.as_mut().filter(|_| frames % args.profile_every == 0),
                 m,
             ) {
-                let [a, b, l0, l1, l2, l3] = m.phases;
+                let [s0, b1, rd, st, l0, l1, l2, l3] = m.phases;
                 f.fmt(format_args!(
-                    "{},{},{},{},{},{},{},{},{}\n",
-                    frames, a, b, l0, l1, l2, l3, m.whole, split.stage[1]
+                    "{},{},{},{},{},{},{},{},{},{},{}\n",
+                    frames, s0, b1, rd, st, l0, l1, l2, l3, m.whole, split.stage[1]
                 ));
             }
         }

@@ -78,12 +78,13 @@ pub fn detect_split(
     }
 }
 
-/// Instructions of one motion estimate's phases ([`FlowPhase`] order: pyramid, start,
-/// levels 0..=3, each 0 when the level was not visited) and of the whole estimate.
+/// Instructions of one motion estimate's phases and of the whole estimate: level 0's
+/// smoothing, level 1's build, the rest of the pyramid, the start, levels 0..=3 (each
+/// 0 when not run).
 #[derive(Default, Clone, Copy)]
 pub struct MotionSplit {
-    /// Pyramid, start, level 0, 1, 2, 3.
-    pub phases: [u64; 6],
+    /// Smoothing, level 1, rest of the pyramid, start, level 0, 1, 2, 3.
+    pub phases: [u64; 8],
     /// The whole estimate.
     pub whole: u64,
 }
@@ -126,13 +127,15 @@ impl MotionProfile {
                 ImageView::new(prev.get(..n)?, w, h),
                 ImageView::new(cur, w, h),
             ) {
-                let mut marks = [None::<u32>; 6];
+                let mut marks = [None::<u32>; 8];
                 let t0 = clock.now();
                 let _ = self.flow.estimate_probed(a, b, p, words, bytes, |ph| {
                     let i = match ph {
-                        FlowPhase::Pyramid => 0,
-                        FlowPhase::Start => 1,
-                        FlowPhase::Level(k) => 2 + k as usize,
+                        FlowPhase::Smoothed => 0,
+                        FlowPhase::Level1Built => 1,
+                        FlowPhase::Pyramid => 2,
+                        FlowPhase::Start => 3,
+                        FlowPhase::Level(k) => 4 + k as usize,
                     };
                     if let Some(m) = marks.get_mut(i) {
                         *m = Some(clock.now());
@@ -143,9 +146,9 @@ impl MotionProfile {
                     whole: clock.instructions(t0, t1),
                     ..MotionSplit::default()
                 };
-                // the levels run coarse to fine, after the start
+                // in the order they run: the pyramid, the start, then coarse to fine
                 let mut from = t0;
-                for i in [0usize, 1, 5, 4, 3, 2] {
+                for i in [0usize, 1, 2, 3, 7, 6, 5, 4] {
                     if let (Some(m), Some(d)) = (marks[i], s.phases.get_mut(i)) {
                         *d = clock.instructions(from, m);
                         from = m;
