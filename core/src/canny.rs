@@ -1559,7 +1559,7 @@ fn hysteresis_with<const ALONG: bool>(edges: &mut [u8], w: usize, stack: &mut [u
     // on the Cortex-M (no SIMD) a word of four 0 bytes is skipped with one test
     #[cfg(target_arch = "arm")]
     for g in edges.chunks_mut(4) {
-        if <[u8; 4]>::try_from(&*g).is_ok_and(|b| u32::from_ne_bytes(b) == 0) {
+        if zero_word(g) {
             continue;
         }
         finish(g);
@@ -1896,13 +1896,20 @@ fn classify(sec: &mut [u8], mags: &[u32], low: f32, high: f32) {
     // frame) are skipped with one word test; the bytes themselves follow the same rule
     #[cfg(target_arch = "arm")]
     for (g, mg) in sec.chunks_mut(4).zip(mags.chunks(4)) {
-        if <[u8; 4]>::try_from(&*g).is_ok_and(|b| u32::from_ne_bytes(b) == 0) {
+        if zero_word(g) {
             continue;
         }
         classify_bytes(g, mg, low, high);
     }
     #[cfg(not(target_arch = "arm"))]
     classify_bytes(sec, mags, low, high);
+}
+
+/// True when `g` is four bytes that are all 0 (one word test on the Cortex-M).
+#[cfg(target_arch = "arm")]
+#[inline(always)]
+fn zero_word(g: &[u8]) -> bool {
+    <[u8; 4]>::try_from(g).is_ok_and(|b| u32::from_ne_bytes(b) == 0)
 }
 
 #[inline(always)]

@@ -243,6 +243,19 @@ fn build_firmware() -> PathBuf {
         .join("snowline-cortex-m7")
 }
 
+/// The data rows of one of the firmware's CSV files of counts (header skipped), each
+/// with its text, checked to hold `cols` numbers.
+fn u64_rows(csv: &str, cols: usize) -> Vec<(&str, Vec<u64>)> {
+    csv.lines()
+        .skip(1)
+        .map(|row| {
+            let v: Vec<u64> = row.split(',').map(|x| x.parse().unwrap()).collect();
+            assert_eq!(v.len(), cols, "{row}");
+            (row, v)
+        })
+        .collect()
+}
+
 /// The QEMU command line (also printed, and documented in docs/target.md).
 fn qemu_command(elf: &Path, args: &[String]) -> Command {
     let mut semi = String::from("enable=on,target=native,arg=snowline-cortex-m7");
@@ -535,9 +548,7 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
     // instructions per frame: every row adds up, and work stays bounded
     let instr = std::fs::read_to_string(out_dir.join("instructions.csv")).unwrap();
     let mut max_total = 0;
-    for row in instr.lines().skip(1) {
-        let v: Vec<u64> = row.split(',').map(|x| x.parse().unwrap()).collect();
-        assert_eq!(v.len(), 7, "{row}");
+    for (row, v) in u64_rows(&instr, 7) {
         assert_eq!(
             v[1..6].iter().sum::<u64>(),
             v[6],
@@ -555,9 +566,7 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
     let mut sums = [0u64; 4];
     let mut phases = [0u64; 5];
     let mut profiled = 0;
-    for row in steps.lines().skip(1) {
-        let v: Vec<u64> = row.split(',').map(|x| x.parse().unwrap()).collect();
-        assert_eq!(v.len(), 11, "{row}");
+    for (row, v) in u64_rows(&steps, 11) {
         // Canny's phases, read at its probe, add up to the Canny step
         let ph: u64 = v[6..11].iter().sum();
         assert!(
@@ -601,9 +610,7 @@ fn cortex_m7_firmware_matches_the_host_byte_for_byte_and_fits_its_budget() {
     let msteps = std::fs::read_to_string(out_dir.join("motion_steps.csv")).unwrap();
     let mut msum = [0u64; 10];
     let mut mrows = 0u64;
-    for row in msteps.lines().skip(1) {
-        let v: Vec<u64> = row.split(',').map(|x| x.parse().unwrap()).collect();
-        assert_eq!(v.len(), 11, "{row}");
+    for (row, v) in u64_rows(&msteps, 11) {
         let parts: u64 = v[1..9].iter().sum();
         assert!(
             parts.abs_diff(v[9]) <= v[9] / 50 + 2_000,
