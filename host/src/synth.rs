@@ -54,10 +54,13 @@
 //!
 //! Every `truth_every` (10) frames, each side of each element (4 per bar/cable, 2 per
 //! tether) is sampled every 0.5 px in the image. A sample is *visible* when it lies
-//! inside the frame (3 px margin) and the clean image (no snow, fish or noise) differs
+//! inside the frame (3 px margin), no nearer element covers it wholly (coverage 1,
+//! past that element's edge ramp), and the clean image (no snow, fish or noise) differs
 //! by at least `min_step` gray levels (default 4) between 1.5 px inside and 1.5 px
 //! outside the side, with the element's own sign — so occluded, faded, clipped or
-//! washed-out parts are not truth. Runs of visible samples (gaps up to 3 px bridged)
+//! washed-out parts are not truth. The coverage test matters where a hidden side runs
+//! within 1.5 px of a nearer element's parallel edge: the step test alone sees that
+//! element's step there and would add a second truth line on one intensity step. Runs of visible samples (gaps up to 3 px bridged)
 //! at least 10 px long are truth lines, oriented by the bright-side convention of
 //! `snowline_core::geometry` (walking p1→p2 the brighter side is on the right on
 //! screen), with `edge_id` = 4 · element + side, stable across frames (two visible
@@ -1037,6 +1040,7 @@ fn truth_lines(cf: &CleanFrame<'_>) -> Vec<(Line, u64)> {
     let (w, h) = (p.width as f64, p.height as f64);
     let mut out = Vec::new();
     for (ei, e) in cf.placed.iter().enumerate() {
+        let nearer = cf.placed.get(ei + 1..).unwrap_or(&[]);
         let sign = if e.refl >= cf.refl_bed_level() {
             1.0
         } else {
@@ -1056,9 +1060,16 @@ fn truth_lines(cf: &CleanFrame<'_>) -> Vec<(Line, u64)> {
                 let (x, y) = (a.0 + dx * t / len, a.1 + dy * t / len);
                 let inside =
                     x >= MARGIN && y >= MARGIN && x <= w - 1.0 - MARGIN && y <= h - 1.0 - MARGIN;
-                let vis = inside && {
-                    let gi = cf.gray(x - 1.5 * n.0, y - 1.5 * n.1);
-                    let go = cf.gray(x + 1.5 * n.0, y + 1.5 * n.1);
+                let (pi, po) = (
+                    (x - 1.5 * n.0, y - 1.5 * n.1),
+                    (x + 1.5 * n.0, y + 1.5 * n.1),
+                );
+                // the side itself wholly under a nearer element (past its edge's ramp):
+                // occluded, whatever step the nearer element's own edge makes beside it
+                let hidden = || nearer.iter().any(|o| o.coverage(x, y) >= 1.0);
+                let vis = inside && !hidden() && {
+                    let gi = cf.gray(pi.0, pi.1);
+                    let go = cf.gray(po.0, po.1);
                     sign * (gi - go) >= p.min_step
                 };
                 if vis {
@@ -1088,7 +1099,10 @@ fn truth_lines(cf: &CleanFrame<'_>) -> Vec<(Line, u64)> {
                 } else {
                     Line::new(p1.0 as f32, p1.1 as f32, p0.0 as f32, p0.1 as f32)
                 };
-                out.push((line, (4 * ei + si) as u64));
+                // a run of exactly min_length may round below it in f32
+                if line.length() >= p.min_length as f32 {
+                    out.push((line, (4 * ei + si) as u64));
+                }
             }
         }
     }
@@ -1597,6 +1611,52 @@ mod tests {
             }
         }
         assert!(checked > 20, "only {checked} truth lines checked");
+    }
+
+    #[test]
+    fn a_side_under_a_nearer_element_is_not_truth_even_beside_its_edge() {
+        // a dark cable (half width 2.8) whose lower side runs 1.9 px inside a nearer
+        // bright bar for x in 90..250: there the only step is the bar's own top edge
+        // (cable dark above, bar bright below, the cable's sign), so the step test
+        // alone took the hidden side for a visible one, a second truth line 1.9 px
+        // from the bar's
+        let p = small(ScenarioName::Inspection, 1, 0);
+        let tex = Texture::new(&mut Rng::new(0, STREAM_TEXTURE));
+        let light = Lighting::new(&p);
+        let cam = Cam {
+            cx: 0.0,
+            cy: 0.0,
+            roll: 0.0,
+            zoom: 1.0,
+        };
+        let cable = Placed::new(170.0, 90.0, 0.0, 100.0, 2.8, BED - 0.22);
+        let bar = Placed::new(170.0, 90.0 + 2.8 - 1.9 + 6.0, 0.0, 80.0, 6.0, BED + 0.33);
+        let cf = CleanFrame {
+            p: &p,
+            tex: &tex,
+            inv: Map::of(&cam, 340.0, 185.0).inverse(),
+            placed: vec![cable, bar],
+            light: &light,
+            gain: 1.0,
+        };
+        let lines = truth_lines(&cf);
+        let of =
+            |id: u64| -> Vec<Line> { lines.iter().filter(|l| l.1 == id).map(|l| l.0).collect() };
+        let (lower, upper, bar_top) = (of(0), of(1), of(5));
+        // the cable's lower side: only its two pieces left and right of the bar
+        assert_eq!(lower.len(), 2, "{lower:?}");
+        for l in &lower {
+            let (a, b) = (l.x1.min(l.x2), l.x1.max(l.x2));
+            assert!(b <= 92.0 || a >= 248.0, "hidden piece {l:?}");
+            assert!((l.y1 - 92.8).abs() < 0.01 && (l.y2 - 92.8).abs() < 0.01);
+        }
+        // the cable's upper side and the bar's top edge both run the bar's length
+        assert!(
+            upper.iter().any(|l| (l.x1 - l.x2).abs() > 190.0),
+            "{upper:?}"
+        );
+        assert!(bar_top.len() == 1 && (bar_top[0].x1 - bar_top[0].x2).abs() > 155.0);
+        assert!((bar_top[0].y1 - 90.9).abs() < 0.01, "{bar_top:?}");
     }
 
     #[test]
