@@ -64,6 +64,10 @@
 //!    strength times its length (G is contrast per unit length; a short segment on a
 //!    snow flake can out-score a long edge on G alone), then age, then lower id. The
 //!    result does not depend on where trackers sit in the pool.
+//! 6. **Join** (`join_gap` > 0; off by default). Two reported tracks that are collinear
+//!    fragments of one edge, with the image showing the edge along the gap between them
+//!    (at most `join_gap`), are reported as one line (`join_fragments`); the trackers
+//!    are not changed.
 //!
 //! The frame's [`Tracks`] are the trackers that passed this frame (a coasting tracker is
 //! alive but not reported), sorted by id, except those whose line lies wholly within
@@ -182,6 +186,9 @@ pub struct TrackParams {
     /// How far (px) beyond a confirmed track's ends the image is searched for such a
     /// run (the occluder's width plus the run).
     pub stub_reach: f32,
+    /// Longest gap (px) across which two reported collinear fragments of one edge are
+    /// reported as one line, when the image shows the edge along the gap (0: off).
+    pub join_gap: f32,
 }
 
 impl TrackParams {
@@ -213,6 +220,7 @@ impl TrackParams {
         trim_extend: 10.0,
         stub_length: 10.0,
         stub_reach: 40.0,
+        join_gap: 0.0,
     };
 
     fn filter_config(&self, width: usize, height: usize) -> FilterConfig {
@@ -378,6 +386,13 @@ impl Tunable for TrackParams {
             1000.0,
             false,
         ),
+        field(
+            "join_gap",
+            "longest gap (px) across which two reported collinear fragments of one edge are reported as one line where the image shows the edge along the gap (0 = off)",
+            0.0,
+            1000.0,
+            false,
+        ),
 
     ];
 
@@ -408,6 +423,7 @@ impl Tunable for TrackParams {
             "trim_extend" => self.trim_extend as f64,
             "stub_length" => self.stub_length as f64,
             "stub_reach" => self.stub_reach as f64,
+            "join_gap" => self.join_gap as f64,
             _ => return None,
         })
     }
@@ -440,6 +456,7 @@ impl Tunable for TrackParams {
             "trim_extend" => self.trim_extend = v,
             "stub_length" => self.stub_length = v,
             "stub_reach" => self.stub_reach = v,
+            "join_gap" => self.join_gap = v,
             _ => {}
         }
     }
@@ -1430,7 +1447,110 @@ impl TrackPool {
             }
         }
         math::sort_by_key_desc(out, |t| u32::MAX - t.id);
+        // 6. collinear fragments of one edge with the edge visible between them
+        if params.join_gap > 0.0 && params.trim_contrast > 0.0 {
+            join_fragments(out, scorer, params);
+        }
         c
+    }
+}
+
+/// Longest run of unsupported stations (clear bits of `mask` among the first `n`).
+fn longest_hole(mask: u64, n: usize) -> usize {
+    let (mut run, mut best) = (0, 0);
+    for i in 0..n.min(STATIONS) {
+        if mask >> i & 1 == 0 {
+            run += 1;
+            best = best.max(run);
+        } else {
+            run = 0;
+        }
+    }
+    best
+}
+
+/// Where `b` lies along `a`'s line: `b`'s ends projected on `a`'s unit direction from
+/// `a`'s p1, sorted; `None` unless `b` runs the same way within 3° and its ends lie
+/// within 1.5 px of `a`'s line.
+fn collinear_span(a: &Line, b: &Line) -> Option<(f32, f32)> {
+    let (la, lb) = (a.length(), b.length());
+    if !(la > 1.0 && lb > 1.0) {
+        return None;
+    }
+    let (ux, uy) = ((a.x2 - a.x1) / la, (a.y2 - a.y1) / la);
+    let (vx, vy) = ((b.x2 - b.x1) / lb, (b.y2 - b.y1) / lb);
+    // cos 3°
+    if ux * vx + uy * vy < 0.998_63 {
+        return None;
+    }
+    let off = |px: f32, py: f32, l: &Line, dx: f32, dy: f32| {
+        math::abs((px - l.x1) * dy - (py - l.y1) * dx)
+    };
+    // `a` (the stronger, as a rule the longer) carries the line: `b`'s ends near it
+    if off(b.x1, b.y1, a, ux, uy) > 1.5 || off(b.x2, b.y2, a, ux, uy) > 1.5 {
+        return None;
+    }
+    let t = |px: f32, py: f32| (px - a.x1) * ux + (py - a.y1) * uy;
+    let (t1, t2) = (t(b.x1, b.y1), t(b.x2, b.y2));
+    Some((t1.min(t2), t1.max(t2)))
+}
+
+/// Step 6 of [`TrackPool::step`] (`join_gap` > 0): two reported tracks that are
+/// collinear fragments of one edge (same direction within 3°, the weaker's ends within
+/// 1.5 px of the stronger's line, disjoint, the gap at most `join_gap`) are reported as one line, the
+/// stronger's (G × length) extended over both, when the image shows the edge along the
+/// gap: at least 80% of its stations (one per 2 px, [`EdgeScorer::evidence`]) see a
+/// step of at least max(`trim_contrast`, half the weaker fragment's G), and no two
+/// stations in a row fail. A snow flake breaks an edge for a few pixels; a crossing
+/// member in front of it, or behind it with nearly its brightness, leaves no step over
+/// its whole width (6 px or more). The weaker track is not reported that frame (its
+/// tracker lives on). At most `out.len()` joins, each after at most `out.len()`² pair
+/// tests and one evidence call per geometric candidate.
+fn join_fragments<S: EdgeScorer>(out: &mut Tracks, scorer: &S, params: &TrackParams) {
+    let score = |t: &Track| t.strength * t.line.length();
+    loop {
+        let mut best: Option<(usize, usize, Line)> = None;
+        'pairs: for i in 0..out.len() {
+            for j in 0..out.len() {
+                let (Some(a), Some(b)) = (out.get(i), out.get(j)) else {
+                    continue;
+                };
+                if i == j || score(a) < score(b) || (score(a) == score(b) && i > j) {
+                    continue;
+                }
+                let Some((b0, b1)) = collinear_span(&a.line, &b.line) else {
+                    continue;
+                };
+                let la = a.line.length();
+                let (g0, g1) = if b0 >= la {
+                    (la, b0)
+                } else if b1 <= 0.0 {
+                    (b1, 0.0)
+                } else {
+                    continue;
+                };
+                if !(g1 - g0 > 0.0 && g1 - g0 <= params.join_gap) {
+                    continue;
+                }
+                let (ux, uy) = ((a.line.x2 - a.line.x1) / la, (a.line.y2 - a.line.y1) / la);
+                let at = |t: f32| (a.line.x1 + t * ux, a.line.y1 + t * uy);
+                let ((x1, y1), (x2, y2)) = (at(g0), at(g1));
+                let gap = Line::new(x1, y1, x2, y2);
+                let need = params.trim_contrast.max(0.5 * a.strength.min(b.strength));
+                let (mask, n) = scorer.evidence(&gap, need);
+                if n == 0 || 5 * mask.count_ones() < 4 * n as u32 || longest_hole(mask, n) > 1 {
+                    continue;
+                }
+                let ((x1, y1), (x2, y2)) = (at(b0.min(0.0)), at(b1.max(la)));
+                best = Some((i, j, Line::new(x1, y1, x2, y2)));
+                break 'pairs;
+            }
+        }
+        let Some((i, j, line)) = best else { break };
+        if let Some(a) = out.get_mut(i) {
+            a.line = line;
+        }
+        out.remove(j);
     }
 }
 
@@ -1530,6 +1650,80 @@ mod tests {
     }
 
     const EDGE: Line = Line::new(100.0, 80.0, 200.0, 80.0);
+
+    #[test]
+    fn collinear_fragments_are_joined_only_where_the_image_shows_the_edge_between() {
+        // a step edge along y = 19.5 (dark 30 above, bright 60 below) and two reported
+        // fragments of it with a 15 px gap; in the second image a bright block over
+        // x = 58..78 (a crossing member in front) hides the edge along the gap
+        const W: usize = 120;
+        let (w, h) = (W, 40usize);
+        let clear: [u8; W * 40] = core::array::from_fn(|i| if i / W >= 20 { 60 } else { 30 });
+        let hidden: [u8; W * 40] = core::array::from_fn(|i| {
+            if (58..78).contains(&(i % W)) {
+                60
+            } else {
+                clear[i]
+            }
+        });
+        let g = 30.0 / 255.0;
+        let track = |id: u32, x1: f32, x2: f32| Track {
+            id,
+            line: Line::new(x1, 19.5, x2, 19.5),
+            strength: g,
+            age: 10,
+        };
+        let frags = |b1: f32, b2: f32| -> Tracks {
+            let mut t = Tracks::new();
+            t.push(track(1, 10.0, 60.0)).unwrap();
+            t.push(track(2, b1, b2)).unwrap();
+            t
+        };
+        let p = TrackParams {
+            join_gap: 20.0,
+            ..TrackParams::DEFAULT
+        };
+        let run = |px: &[u8], mut t: Tracks, p: &TrackParams| -> Tracks {
+            let scorer = GaborScorer {
+                img: ImageView::new(px, w, h).unwrap(),
+                params: crate::gabor::GaborParams::DEFAULT,
+            };
+            join_fragments(&mut t, &scorer, p);
+            t
+        };
+        // the edge is visible along the gap: one line over both, the stronger's id
+        let out = run(&clear, frags(75.0, 110.0), &p);
+        assert_eq!(out.len(), 1, "{out:?}");
+        let l = out[0].line;
+        assert_eq!(out[0].id, 1);
+        assert!(
+            (l.x1 - 10.0).abs() < 1e-3 && (l.x2 - 110.0).abs() < 1e-3,
+            "{l:?}"
+        );
+        assert!(
+            (l.y1 - 19.5).abs() < 1e-3 && (l.y2 - 19.5).abs() < 1e-3,
+            "{l:?}"
+        );
+        // hidden along the gap: both stay
+        assert_eq!(run(&hidden, frags(75.0, 110.0), &p).len(), 2);
+        // a gap longer than join_gap, or off: both stay
+        assert_eq!(run(&clear, frags(85.0, 110.0), &p).len(), 2);
+        // (the pool calls it only with join_gap > 0, which the defaults leave off)
+        assert_eq!(TrackParams::DEFAULT.join_gap, 0.0);
+        // the other orientation (the edge's other side) or 2 px off the line: no join
+        let mut t = frags(75.0, 110.0);
+        t[1].line = Line::new(110.0, 19.5, 75.0, 19.5);
+        assert_eq!(run(&clear, t, &p).len(), 2);
+        let mut t = frags(75.0, 110.0);
+        t[1].line = Line::new(75.0, 21.5, 110.0, 21.5);
+        assert_eq!(run(&clear, t, &p).len(), 2);
+        // a chain of three fragments becomes one line
+        let mut t = frags(65.0, 80.0);
+        t.push(track(3, 86.0, 110.0)).unwrap();
+        let out = run(&clear, t, &p);
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert!((out[0].line.x2 - 110.0).abs() < 1e-3);
+    }
 
     #[test]
     fn a_track_lying_in_the_border_band_is_kept_but_not_reported() {
