@@ -553,9 +553,10 @@ pub const STATIONS: usize = 64;
 
 /// The image's local edge step along `line` (see [`EdgeScorer::evidence`]): at each
 /// station the mean of the pixels 1.5 and 2.5 px on the bright side minus those on the
-/// dark side (nearest pixels, clamped into the frame), averaged with the two neighbouring
-/// stations (≈ 6 px of the line), against `min_step`·255. 4 pixel reads per station, at
-/// most 256 per call.
+/// dark side (nearest pixels), against `min_step`·255; a station whose taps would leave
+/// the frame is unsupported (a clamped border would fake an edge). Each station stands
+/// alone (no averaging with its neighbours). 4 pixel reads per station, at most 256 per
+/// call.
 pub fn step_evidence(img: ImageView<'_, u8>, line: &Line, min_step: f32) -> (u64, usize) {
     let len = line.length();
     if !len.is_finite() || len < 2.0 {
@@ -1455,20 +1456,6 @@ impl TrackPool {
     }
 }
 
-/// Longest run of unsupported stations (clear bits of `mask` among the first `n`).
-fn longest_hole(mask: u64, n: usize) -> usize {
-    let (mut run, mut best) = (0, 0);
-    for i in 0..n.min(STATIONS) {
-        if mask >> i & 1 == 0 {
-            run += 1;
-            best = best.max(run);
-        } else {
-            run = 0;
-        }
-    }
-    best
-}
-
 /// Where `b` lies along `a`'s line: `b`'s ends projected on `a`'s unit direction from
 /// `a`'s p1, sorted; `None` unless `b` runs the same way within 3° and its ends lie
 /// within 1.5 px of `a`'s line.
@@ -1497,61 +1484,89 @@ fn collinear_span(a: &Line, b: &Line) -> Option<(f32, f32)> {
 
 /// Step 6 of [`TrackPool::step`] (`join_gap` > 0): two reported tracks that are
 /// collinear fragments of one edge (same direction within 3°, the weaker's ends within
-/// 1.5 px of the stronger's line, disjoint, the gap at most `join_gap`) are reported as one line, the
-/// stronger's (G × length) extended over both, when the image shows the edge along the
-/// gap: at least 80% of its stations (one per 2 px, [`EdgeScorer::evidence`]) see a
-/// step of at least max(`trim_contrast`, half the weaker fragment's G), and no two
-/// stations in a row fail. A snow flake breaks an edge for a few pixels; a crossing
-/// member in front of it, or behind it with nearly its brightness, leaves no step over
-/// its whole width (6 px or more). The weaker track is not reported that frame (its
-/// tracker lives on). At most `out.len()` joins, each after at most `out.len()`² pair
-/// tests and one evidence call per geometric candidate.
+/// 1.5 px of the stronger's line, disjoint, the gap at most `join_gap`) are reported as
+/// one line, the stronger's (G × length) extended over both, when the image shows the
+/// edge along the gap: at least 80% of its stations (one per 2 px,
+/// [`EdgeScorer::evidence`]) see a step of at least max(`trim_contrast`, half the weaker
+/// fragment's G), and no two stations in a row fail. A snow flake breaks an edge for a
+/// few pixels; a crossing member in front of it, or behind it with nearly its
+/// brightness, leaves no step over its whole width (6 px or more). The weaker track is
+/// not reported that frame (its tracker lives on). Tracks are visited strongest first,
+/// each absorbing weaker ones until none joins its (growing) line: at most `out.len()`
+/// joins, each after at most `out.len()` pair tests with one evidence call per
+/// geometric candidate.
 fn join_fragments<S: EdgeScorer>(out: &mut Tracks, scorer: &S, params: &TrackParams) {
-    let score = |t: &Track| t.strength * t.line.length();
-    loop {
-        let mut best: Option<(usize, usize, Line)> = None;
-        'pairs: for i in 0..out.len() {
-            for j in 0..out.len() {
-                let (Some(a), Some(b)) = (out.get(i), out.get(j)) else {
-                    continue;
-                };
-                if i == j || score(a) < score(b) || (score(a) == score(b) && i > j) {
-                    continue;
-                }
-                let Some((b0, b1)) = collinear_span(&a.line, &b.line) else {
-                    continue;
-                };
-                let la = a.line.length();
-                let (g0, g1) = if b0 >= la {
-                    (la, b0)
-                } else if b1 <= 0.0 {
-                    (b1, 0.0)
-                } else {
-                    continue;
-                };
-                if !(g1 - g0 > 0.0 && g1 - g0 <= params.join_gap) {
-                    continue;
-                }
-                let (ux, uy) = ((a.line.x2 - a.line.x1) / la, (a.line.y2 - a.line.y1) / la);
-                let at = |t: f32| (a.line.x1 + t * ux, a.line.y1 + t * uy);
-                let ((x1, y1), (x2, y2)) = (at(g0), at(g1));
-                let gap = Line::new(x1, y1, x2, y2);
-                let need = params.trim_contrast.max(0.5 * a.strength.min(b.strength));
-                let (mask, n) = scorer.evidence(&gap, need);
-                if n == 0 || 5 * mask.count_ones() < 4 * n as u32 || longest_hole(mask, n) > 1 {
-                    continue;
-                }
-                let ((x1, y1), (x2, y2)) = (at(b0.min(0.0)), at(b1.max(la)));
-                best = Some((i, j, Line::new(x1, y1, x2, y2)));
-                break 'pairs;
-            }
-        }
-        let Some((i, j, line)) = best else { break };
-        if let Some(a) = out.get_mut(i) {
-            a.line = line;
-        }
-        out.remove(j);
+    // strongest first; the sort is stable, so ties go to the lower id
+    let mut order: heapless::Vec<(f32, usize), M_MAX> = heapless::Vec::new();
+    for (i, t) in out.iter().enumerate() {
+        let _ = order.push((t.strength * t.line.length(), i));
     }
+    math::sort_by_key_desc(&mut order, |&(s, _)| s);
+    let mut gone = [false; M_MAX];
+    for (k, &(_, i)) in order.iter().enumerate() {
+        if gone.get(i).copied().unwrap_or(true) {
+            continue;
+        }
+        'grow: while let Some(a) = out.get(i).copied() {
+            for &(_, j) in order.get(k + 1..).unwrap_or(&[]) {
+                if gone.get(j).copied().unwrap_or(true) {
+                    continue;
+                }
+                let Some(b) = out.get(j) else { continue };
+                if let Some(line) = joined(&a, b, scorer, params) {
+                    if let (Some(t), Some(g)) = (out.get_mut(i), gone.get_mut(j)) {
+                        t.line = line;
+                        *g = true;
+                    }
+                    continue 'grow;
+                }
+            }
+            break;
+        }
+    }
+    let mut k = 0;
+    out.retain(|_| {
+        k += 1;
+        !gone.get(k - 1).copied().unwrap_or(false)
+    });
+}
+
+/// `a`'s line extended over `b` when they are fragments of one edge with the edge seen
+/// along the gap between them (the tests of [`join_fragments`]), else `None`.
+fn joined<S: EdgeScorer>(a: &Track, b: &Track, scorer: &S, params: &TrackParams) -> Option<Line> {
+    let (b0, b1) = collinear_span(&a.line, &b.line)?;
+    let la = a.line.length();
+    let (g0, g1) = if b0 >= la {
+        (la, b0)
+    } else if b1 <= 0.0 {
+        (b1, 0.0)
+    } else {
+        return None;
+    };
+    if !(g1 - g0 > 0.0 && g1 - g0 <= params.join_gap) {
+        return None;
+    }
+    let (ux, uy) = ((a.line.x2 - a.line.x1) / la, (a.line.y2 - a.line.y1) / la);
+    let at = |t0: f32, t1: f32| {
+        Line::new(
+            a.line.x1 + t0 * ux,
+            a.line.y1 + t0 * uy,
+            a.line.x1 + t1 * ux,
+            a.line.y1 + t1 * uy,
+        )
+    };
+    let need = params.trim_contrast.max(0.5 * a.strength.min(b.strength));
+    let (mask, n) = scorer.evidence(&at(g0, g1), need);
+    if n == 0 || 5 * mask.count_ones() < 4 * n as u32 {
+        return None;
+    }
+    // no two failing stations in a row: holes of one station bridged, the run spans the
+    // gap but for at most one station at either end
+    let (r0, r1) = supported_run(mask, n, 1, 0, n - 1)?;
+    if r0 > 1 || r1 + 2 < n {
+        return None;
+    }
+    Some(at(b0.min(0.0), b1.max(la)))
 }
 
 #[cfg(test)]
@@ -1717,6 +1732,25 @@ mod tests {
         let mut t = frags(75.0, 110.0);
         t[1].line = Line::new(75.0, 21.5, 110.0, 21.5);
         assert_eq!(run(&clear, t, &p).len(), 2);
+        // a 40 px gap has 20 stations (centres x = 61, 63, …, 99): one failing station
+        // (a speck over x = 75) still joins, two in a row (x = 75..78) do not, though
+        // 90% of the stations see the edge
+        let speck = |x0: usize, x1: usize| -> [u8; W * 40] {
+            core::array::from_fn(|i| {
+                if (x0..x1).contains(&(i % W)) {
+                    60
+                } else {
+                    clear[i]
+                }
+            })
+        };
+        let p40 = TrackParams {
+            join_gap: 50.0,
+            ..TrackParams::DEFAULT
+        };
+        assert_eq!(run(&speck(75, 76), frags(100.0, 110.0), &p40).len(), 1);
+        assert_eq!(run(&speck(75, 79), frags(100.0, 110.0), &p40).len(), 2);
+        assert_eq!(run(&clear, frags(100.0, 110.0), &p40).len(), 1);
         // a chain of three fragments becomes one line
         let mut t = frags(65.0, 80.0);
         t.push(track(3, 86.0, 110.0)).unwrap();

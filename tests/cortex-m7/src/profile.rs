@@ -127,9 +127,14 @@ impl MotionProfile {
                 ImageView::new(prev.get(..n)?, w, h),
                 ImageView::new(cur, w, h),
             ) {
-                let mut marks = [None::<u32>; 8];
+                // each phase's instructions since the phase before it (they run in
+                // order: the pyramid, the start, then coarse to fine); a phase without a
+                // column (a fifth level) is left out, so the parts no longer add up
+                let mut phases = [0u64; 8];
                 let t0 = clock.now();
+                let mut last = t0;
                 let _ = self.flow.estimate_probed(a, b, p, words, bytes, |ph| {
+                    let now = clock.now();
                     let i = match ph {
                         FlowPhase::Smoothed => 0,
                         FlowPhase::Level1Built => 1,
@@ -137,24 +142,16 @@ impl MotionProfile {
                         FlowPhase::Start => 3,
                         FlowPhase::Level(k) => 4 + k as usize,
                     };
-                    if let Some(m) = marks.get_mut(i) {
-                        *m = Some(clock.now());
+                    if let Some(d) = phases.get_mut(i) {
+                        *d += clock.instructions(last, now);
                     }
+                    last = now;
                 });
                 let t1 = clock.now();
-                let mut s = MotionSplit {
+                split = Some(MotionSplit {
+                    phases,
                     whole: clock.instructions(t0, t1),
-                    ..MotionSplit::default()
-                };
-                // in the order they run: the pyramid, the start, then coarse to fine
-                let mut from = t0;
-                for i in [0usize, 1, 2, 3, 7, 6, 5, 4] {
-                    if let (Some(m), Some(d)) = (marks[i], s.phases.get_mut(i)) {
-                        *d = clock.instructions(from, m);
-                        from = m;
-                    }
-                }
-                split = Some(s);
+                });
             }
         }
         if let Some(dst) = prev.get_mut(..n) {
