@@ -32,6 +32,11 @@
 //!    crossing member when it lies 1 px off the near piece's line (seen on `inspection`:
 //!    a 133 px edge lost that way). Its pixels were never taken, so the next round
 //!    finds it. See `docs/detector.md` ("Hough rounds") for what it changes on clips.
+//!    The second round's accumulator is the first's less the votes of the pixels the
+//!    first took: when those are fewer than the untaken ones (snow: most edge pixels
+//!    belong to no segment), their votes are taken back out instead of every untaken
+//!    pixel voting again. The counts are the same integers either way (tested), so the
+//!    choice changes no output, only the work.
 //! 5. **Line hysteresis** (`weak_length` > 0, default 20 px). Canny's map keeps the weak
 //!    pixels its hysteresis refused ([`canny::WEAK_REFUSED`]: above the low threshold,
 //!    no chain to a strong pixel). One more round of steps 1–3 votes with them only,
@@ -352,6 +357,19 @@ impl<'a> Geom<'a> {
     /// exactly as [`Geom::rho_bin`] computes them.
     #[inline]
     fn vote(&self, acc: &mut [u32], from: usize, count: usize, x: usize, y: usize) {
+        self.vote_by::<false>(acc, from, count, x, y);
+    }
+
+    /// [`Geom::vote`], or with `UNDO` the same bins each less one.
+    #[inline]
+    fn vote_by<const UNDO: bool>(
+        &self,
+        acc: &mut [u32],
+        from: usize,
+        count: usize,
+        x: usize,
+        y: usize,
+    ) {
         let xc2 = 2 * x as i32 - self.w1;
         let yc2 = 2 * y as i32 - self.h1;
         let top = self.n_rho - 1;
@@ -360,10 +378,20 @@ impl<'a> Geom<'a> {
         for e in tab.chunks_exact(4) {
             let v = (xc2 * e[0] as i32 + yc2 * e[1] as i32 + self.off) >> 16;
             if let Some(a) = acc.get_mut(base + (v.max(0) as usize).min(top)) {
-                *a += 1;
+                *a = if UNDO { a.saturating_sub(1) } else { *a + 1 };
             }
             base += self.n_rho;
         }
+    }
+
+    /// Takes the votes [`one_round`] cast for edge pixel (x, y) of direction bin `d` back
+    /// out of `acc`.
+    #[inline]
+    fn unvote(&self, acc: &mut [u32], d: u8, x: usize, y: usize) {
+        let (s, cnt) = self.window(d);
+        let first = cnt.min(self.n_theta - s);
+        self.vote_by::<true>(acc, s, first, x, y);
+        self.vote_by::<true>(acc, 0, cnt - first, x, y);
     }
 
     /// Whether θ bin `t` is in the window of direction bin `d`.
@@ -398,6 +426,21 @@ pub fn segments(
     words: &mut [u32],
     out: &mut Segments,
 ) -> Result<HoughCounters, HoughError> {
+    segments_with(edges, w, h, p, words, out, false).map(|(c, _)| c)
+}
+
+/// [`segments`]; with `revote` every round votes afresh instead of the second starting
+/// from the accumulator the first left (the same result: a test holds them equal). Also
+/// returns whether the second round started from it.
+fn segments_with(
+    edges: &mut [u8],
+    w: usize,
+    h: usize,
+    p: &HoughParams,
+    words: &mut [u32],
+    out: &mut Segments,
+    revote: bool,
+) -> Result<(HoughCounters, bool), HoughError> {
     out.clear();
     let n = w * h;
     if edges.len() < n {
@@ -423,12 +466,31 @@ pub fn segments(
     let mut c = HoughCounters::default();
     // the peaks of the round before (their bins are walked: a later round skips them)
     let mut peaks: heapless::Vec<(u16, u16), P_MAX> = heapless::Vec::new();
-    for _ in 0..p.rounds.clamp(1, ROUNDS_MAX) {
-        one_round::<false>(edges, w, h, p, &g, acc, cand, &mut peaks, out, &mut c);
+    let rounds = p.rounds.clamp(1, ROUNDS_MAX);
+    let mut carry = Carry {
+        revote: true,
+        ..Carry::default()
+    };
+    let mut carried = false;
+    for round in 0..rounds {
+        one_round::<false>(
+            edges, w, h, p, &g, acc, cand, &mut carry, &mut peaks, out, &mut c,
+        );
         c.peaks = c.peaks.saturating_add(peaks.len() as u32);
         if peaks.is_empty() || out.is_full() {
             break;
         }
+        // the second round's votes are the first's less those of the pixels its walks
+        // took (the only USED pixels so far): when those are fewer than the rest, take
+        // them out of the accumulator instead of voting again (the same integer counts;
+        // a later round votes afresh)
+        carry.revote = !(round == 0 && rounds > 1 && !revote && 2 * carry.taken < carry.live);
+        carried |= !carry.revote;
+        if !carry.revote {
+            unvote_used(edges, w, h, &g, acc);
+            carry.live = carry.live.saturating_sub(carry.taken);
+        }
+        carry.taken = 0;
     }
     // 5. line hysteresis: the refused weak pixels join the untaken edge pixels
     if p.weak_length > 0.0 && !out.is_full() {
@@ -439,20 +501,58 @@ pub fn segments(
             ..*p
         };
         let before = out.len();
-        one_round::<true>(edges, w, h, &q, &g, acc, cand, &mut peaks, out, &mut c);
+        carry.revote = true;
+        one_round::<true>(
+            edges, w, h, &q, &g, acc, cand, &mut carry, &mut peaks, out, &mut c,
+        );
         c.peaks = c.peaks.saturating_add(peaks.len() as u32);
         c.weak_segments = (out.len() - before) as u32;
     }
     // 6. merge
     merge(out, p, &mut c);
-    Ok(c)
+    Ok((c, carried))
+}
+
+/// How a round's accumulator is filled, and what its walks took.
+#[derive(Default)]
+struct Carry {
+    /// Clear the accumulator and vote (else it holds the votes of the pixels still
+    /// EDGE, left by the round before).
+    revote: bool,
+    /// Votes in the accumulator from pixels still EDGE (what a fresh vote would count).
+    live: u32,
+    /// Votes of the pixels this round's walks marked used.
+    taken: u32,
+}
+
+/// Takes the votes of every USED pixel of `edges` (a state only [`Band::close`] sets)
+/// out of `acc`.
+fn unvote_used(edges: &[u8], w: usize, h: usize, g: &Geom<'_>, acc: &mut [u32]) {
+    for (y, row) in edges.chunks_exact(w).take(h).enumerate() {
+        for (gi, group) in row.chunks(8).enumerate() {
+            // bit 7 without bit 6 in some byte (a short tail group is always looked at)
+            if let Ok(a) = <[u8; 8]>::try_from(group) {
+                let v = u64::from_le_bytes(a);
+                if v & !(v << 1) & 0x8080_8080_8080_8080 == 0 {
+                    continue;
+                }
+            }
+            for (k, &e) in group.iter().enumerate() {
+                if e & 0xC0 == USED {
+                    g.unvote(acc, canny::direction(e), gi * 8 + k, y);
+                }
+            }
+        }
+    }
 }
 
 /// One round of steps 1–3 (see the module doc): votes with the untaken edge pixels,
 /// skips the bins of the round before (`peaks` holds them on entry, this round's on
 /// return) and walks the new peaks' bands. With `WEAK` (step 5) only the weak pixels
 /// Canny refused vote, each becoming an edge pixel as it does, so the walks take them
-/// together with the untaken edge pixels. Not inlined: the rounds share one frame.
+/// together with the untaken edge pixels. Without `carry.revote` the accumulator
+/// already holds the untaken pixels' votes ([`unvote_used`]); the walks add the votes of
+/// the pixels they take to `carry.taken`. Not inlined: the rounds share one frame.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn one_round<const WEAK: bool>(
@@ -463,13 +563,20 @@ fn one_round<const WEAK: bool>(
     g: &Geom<'_>,
     acc: &mut [u32],
     cand: &mut [u32],
+    carry: &mut Carry,
     peaks: &mut heapless::Vec<(u16, u16), P_MAX>,
     out: &mut Segments,
     c: &mut HoughCounters,
 ) {
-    // 1. vote (later rounds: only the pixels no segment has taken are still EDGE)
-    acc.iter_mut().for_each(|v| *v = 0);
-    for y in 0..h {
+    // 1. vote (later rounds: only the pixels no segment has taken are still EDGE, and
+    // their votes are what the round before left in `acc`: the same counts, integers)
+    if !carry.revote {
+        c.votes = c.votes.saturating_add(carry.live);
+    } else {
+        carry.live = 0;
+        acc.iter_mut().for_each(|v| *v = 0);
+    }
+    for y in (0..h).filter(|_| carry.revote) {
         let Some(row) = edges.get_mut(y * w..y * w + w) else {
             continue;
         };
@@ -501,6 +608,7 @@ fn one_round<const WEAK: bool>(
                 g.vote(acc, s, first, x, y);
                 g.vote(acc, 0, cnt - first, x, y);
                 c.votes = c.votes.saturating_add(cnt as u32);
+                carry.live = carry.live.saturating_add(cnt as u32);
             }
         }
     }
@@ -604,7 +712,11 @@ fn one_round<const WEAK: bool>(
         let t = t as usize;
         let (ct, st) = g.cos_sin(t);
         let band = Band::new(g, t, r as usize, ct, st, w, h);
-        band.extract(edges, p, out, c);
+        if band.along_x() {
+            band.extract::<true>(edges, &mut carry.taken, p, out, c);
+        } else {
+            band.extract::<false>(edges, &mut carry.taken, p, out, c);
+        }
     }
 }
 
@@ -764,15 +876,18 @@ impl Band<'_> {
         (from, to)
     }
 
+    /// Walks the band in order along the line (`ALONG_X` = [`Band::along_x`]: one
+    /// specialised walk per axis, so the pixel index steps by constants).
     #[inline(never)]
-    fn extract(
+    fn extract<const ALONG_X: bool>(
         &self,
         edges: &mut [u8],
+        taken: &mut u32,
         p: &HoughParams,
         out: &mut Segments,
         c: &mut HoughCounters,
     ) {
-        let along_x = self.along_x();
+        let along_x = ALONG_X;
         let major = if along_x { self.w } else { self.h };
         // distance along the line per major-axis step (≤ √2)
         let per = 1.0 / math::abs(if along_x { self.st } else { self.ct }).max(0.5);
@@ -793,14 +908,14 @@ impl Band<'_> {
                 }
                 // a gap longer than fill_gap ends the run
                 if run.n > 0 && s > run.s1 && (s - run.s1) as f32 * per > p.fill_gap {
-                    self.close(&run, edges, p, out, c);
+                    self.close(&run, edges, taken, p, out, c);
                     run = Run::default();
                 }
                 run.add(x as f32, y as f32, s);
             }
         }
         if run.n > 0 {
-            self.close(&run, edges, p, out, c);
+            self.close(&run, edges, taken, p, out, c);
         }
     }
 
@@ -818,6 +933,7 @@ impl Band<'_> {
         &self,
         run: &Run,
         edges: &mut [u8],
+        taken: &mut u32,
         p: &HoughParams,
         out: &mut Segments,
         c: &mut HoughCounters,
@@ -851,6 +967,7 @@ impl Band<'_> {
                     if let Some(b) = edges.get_mut(i) {
                         *b = USED | canny::direction(e);
                     }
+                    *taken = taken.saturating_add(self.g.window(canny::direction(e)).1 as u32);
                 }
             }
         }
@@ -1295,6 +1412,82 @@ mod tests {
         let (segs, c) = detect_lines(&chk, &p);
         assert!(segs.len() <= S_MAX);
         assert!(c.peaks as usize <= p.max_peaks * p.rounds);
+    }
+
+    #[test]
+    fn a_round_started_from_the_last_accumulator_equals_a_fresh_vote() {
+        // bars at two angles and a weak step, with and without snow-like specks and
+        // noise: with snow most edge pixels stay untaken (the second round starts from
+        // the first's accumulator), without it the bars' pixels are most (it votes again)
+        let scene = |snow: bool| -> [u8; W * H] {
+            let mut img = [40u8; W * H];
+            let mut st = 11u32;
+            for (i, v) in img.iter_mut().enumerate() {
+                let (x, y) = ((i % W) as f32, (i / W) as f32);
+                st = st.wrapping_mul(1664525).wrapping_add(1013904223);
+                let mut g = 40.0 + if snow { ((st >> 24) % 9) as f32 } else { 0.0 };
+                if (0.3 * x - y + 30.0).abs() < 2.0 || (x - 0.8 * y - 20.0).abs() < 1.5 {
+                    g += 60.0;
+                }
+                if y > 60.0 || (x > 70.0 && y > 20.0) {
+                    g += 25.0;
+                }
+                if snow && st >> 28 == 0 {
+                    g = 200.0;
+                }
+                *v = g as u8;
+            }
+            img
+        };
+        let mut paths = [false; 2];
+        for snow in [true, false] {
+            let img = scene(snow);
+            for rounds in 1..=ROUNDS_MAX {
+                for (window, weak) in [(10.0, 20.0), (90.0, 0.0), (30.0, 20.0)] {
+                    let p = HoughParams {
+                        rounds,
+                        dir_window: window,
+                        weak_length: weak,
+                        min_votes: 8,
+                        ..HoughParams::DEFAULT
+                    };
+                    let run = |revote: bool| {
+                        let mut words = [0u32; scratch_words(W, H)];
+                        let mut edges = [0u8; W * H];
+                        let cp = CannyParams::absolute(1.5, 4.0, 10.0);
+                        canny(&img, W, H, &cp, &mut words, &mut edges).unwrap();
+                        let mut out = Segments::new();
+                        let (c, carried) =
+                            segments_with(&mut edges, W, H, &p, &mut words, &mut out, revote)
+                                .unwrap();
+                        (out, c, edges, carried)
+                    };
+                    let (a, ca, ea, carried) = run(false);
+                    let (b, cb, eb, fresh) = run(true);
+                    assert!(!fresh && (rounds > 1 || !carried));
+                    if rounds > 1 {
+                        paths[usize::from(carried)] = true;
+                    }
+                    let at = (snow, rounds, window);
+                    assert_eq!(ca, cb, "{at:?}");
+                    assert_eq!(a.len(), b.len(), "{at:?}");
+                    for (x, y) in a.iter().zip(b.iter()) {
+                        assert_eq!(
+                            [x.x1, x.y1, x.x2, x.y2].map(f32::to_bits),
+                            [y.x1, y.y1, y.x2, y.y2].map(f32::to_bits),
+                            "{at:?}"
+                        );
+                    }
+                    assert!(ea == eb, "{at:?}: edge maps differ");
+                    assert!(ca.peaks > 0 && !a.is_empty(), "{at:?}: {ca:?}");
+                }
+            }
+        }
+        assert_eq!(
+            paths,
+            [true, true],
+            "both the fresh and the carried second round"
+        );
     }
 
     #[test]
