@@ -50,6 +50,86 @@ fn say(s: String) -> Result<(), CliError> {
     crate::run::print_stdout(&s)
 }
 
+/// (time on a CPU, time waiting for one), nanoseconds, from the text of
+/// `/proc/thread-self/schedstat` (Linux: "on-CPU wait timeslices").
+fn parse_schedstat(s: &str) -> Option<(u64, u64)> {
+    let mut it = s.split_whitespace().map(|v| v.parse::<u64>().ok());
+    Some((it.next()??, it.next()??))
+}
+
+/// (steal, all) clock ticks of the machine's CPUs, from the text of `/proc/stat`: its
+/// first line's user, nice, system, idle, iowait, irq, softirq and steal columns (the
+/// guest columns are already counted in user and nice).
+fn parse_stat_cpu(s: &str) -> Option<(u64, u64)> {
+    let line = s.lines().next()?;
+    let mut it = line.split_whitespace();
+    if it.next()? != "cpu" {
+        return None;
+    }
+    let v: Vec<u64> = it.take(8).map(|x| x.parse().ok()).collect::<Option<_>>()?;
+    Some((*v.get(7)?, v.iter().sum()))
+}
+
+/// What the timing was worth: how much of the timed wall clock the thread spent on a
+/// CPU, waiting for one, and how much of the machine's CPU time its host stole (a
+/// virtual machine's neighbours), read from `/proc` before and after the timed frames.
+struct Clocks {
+    sched: Option<(u64, u64)>,
+    stat: Option<(u64, u64)>,
+    at: Instant,
+}
+
+impl Clocks {
+    fn now() -> Self {
+        let read = |p: &str| std::fs::read_to_string(p).ok();
+        Self {
+            sched: read("/proc/thread-self/schedstat").and_then(|s| parse_schedstat(&s)),
+            stat: read("/proc/stat").and_then(|s| parse_stat_cpu(&s)),
+            at: Instant::now(),
+        }
+    }
+
+    /// (on-CPU, runqueue wait, steal) fractions since `self`, where /proc has them.
+    fn since(&self, later: &Clocks) -> (Option<f64>, Option<f64>, Option<f64>) {
+        let wall = (later.at - self.at).as_nanos() as f64;
+        let sched = match (self.sched, later.sched) {
+            (Some((r0, w0)), Some((r1, w1))) if wall > 0.0 => Some((
+                r1.saturating_sub(r0) as f64 / wall,
+                w1.saturating_sub(w0) as f64 / wall,
+            )),
+            _ => None,
+        };
+        let steal = match (self.stat, later.stat) {
+            (Some((s0, t0)), Some((s1, t1))) if t1 > t0 => {
+                Some(s1.saturating_sub(s0) as f64 / (t1 - t0) as f64)
+            }
+            _ => None,
+        };
+        (sched.map(|s| s.0), sched.map(|s| s.1), steal)
+    }
+}
+
+/// Milliseconds of a fixed integer loop (4 million xorshift steps; the same work on every
+/// machine and in every run), the faster of three. The frames' wall clock scales with it
+/// when the core itself runs slower (a busy SMT sibling, a lower clock), which the
+/// /proc figures of [`Clocks`] do not show.
+fn reference_ms() -> f64 {
+    (0..3)
+        .map(|_| {
+            let t = Instant::now();
+            let (mut x, mut sum) = (0x9E37_79B9_7F4A_7C15u64, 0u64);
+            for _ in 0..4_000_000 {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                sum = sum.wrapping_add(x);
+            }
+            std::hint::black_box(sum);
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -145,7 +225,12 @@ pub fn main(args: BenchArgs) -> CliResult {
     let mut times: [Vec<f64>; 5] = Default::default();
     let mut tracks = 0usize;
     let mut dets = 0usize;
+    let ref_before = reference_ms();
+    let mut clocks = None;
     for k in 0..args.frames + warm {
+        if k == warm {
+            clocks = Some(Clocks::now());
+        }
         let (px, w, h) = &frames[k % frames.len()];
         let mut marks = [Instant::now(); 5];
         let t0 = Instant::now();
@@ -171,6 +256,11 @@ pub fn main(args: BenchArgs) -> CliResult {
         }
         times[4].push((end - t0).as_secs_f64() * 1e3);
     }
+    let (on_cpu, waiting, steal) = match &clocks {
+        Some(c) => c.since(&Clocks::now()),
+        None => (None, None, None),
+    };
+    let reference = ref_before.min(reference_ms());
     let ours: Vec<f64> = times.iter_mut().map(|v| median(v)).collect();
     let (w, h) = (frames[0].1, frames[0].2);
     say(format!(
@@ -216,6 +306,37 @@ pub fn main(args: BenchArgs) -> CliResult {
         }
         json.insert((*name).into(), o.into());
     }
+    // whether the wall clock above measured the core or the machine's neighbours
+    let pct = |f: Option<f64>| f.map_or("n/a".to_string(), |f| format!("{:.0}%", 100.0 * f));
+    let trusted = on_cpu.is_some_and(|f| f >= 0.9) && steal.is_none_or(|s| s < 0.05);
+    say(format!(
+        "  timing: the thread was on a CPU for {} of the timed wall clock (waiting for one {}); \
+         the host stole {} of the machine's CPU time: {}\n",
+        pct(on_cpu),
+        pct(waiting),
+        pct(steal),
+        if on_cpu.is_none() {
+            "no /proc here, the wall clock is all there is"
+        } else if trusted {
+            "no preemption to speak of"
+        } else {
+            "the wall clock is inflated by other work; compare ratios within one command"
+        }
+    ))?;
+    say(format!(
+        "  reference: a fixed integer loop took {reference:.2} ms (the same work in every run: \
+         when it is slower, the core ran slower, and every figure above with it)\n"
+    ))?;
+    let mut t = serde_json::Map::new();
+    for (k, v) in [
+        ("on_cpu", on_cpu),
+        ("runqueue_wait", waiting),
+        ("steal", steal),
+    ] {
+        t.insert(k.into(), v.map_or(serde_json::Value::Null, Into::into));
+    }
+    t.insert("reference_ms".into(), reference.into());
+    json.insert("timing".into(), t.into());
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&json)?)
             .map_err(|e| CliError(format!("cannot write {}: {e}", path.display())))?;
@@ -270,4 +391,22 @@ fn run_opencv(
     v.as_object()
         .cloned()
         .ok_or_else(|| CliError("the OpenCV baseline printed no JSON object".into()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{parse_schedstat, parse_stat_cpu};
+
+    #[test]
+    fn proc_texts_parse_and_bad_ones_are_refused() {
+        assert_eq!(parse_schedstat("123456 789 42\n"), Some((123_456, 789)));
+        assert_eq!(parse_schedstat("12 x 3"), None);
+        assert_eq!(parse_schedstat(""), None);
+        let stat = "cpu  3877519 1882442 445799 2300017 17859 0 6405 280306 0 0\n\
+                    cpu0 1 2 3 4 5 6 7 8 0 0\n";
+        let all = 3877519 + 1882442 + 445799 + 2300017 + 17859 + 6405 + 280306;
+        assert_eq!(parse_stat_cpu(stat), Some((280_306, all)));
+        assert_eq!(parse_stat_cpu("cpu0 1 2 3 4 5 6 7 8\n"), None);
+        assert_eq!(parse_stat_cpu("cpu 1 2 3"), None);
+    }
 }
