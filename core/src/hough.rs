@@ -251,6 +251,13 @@ struct Geom<'a> {
     /// [`Geom::window`] of each direction bin, as first θ bin << 16 | count (a table, so
     /// the votes do not divide per pixel).
     wins: [u32; canny::DIR_BINS],
+    /// Per θ bin, the two fixed-point factors of `tab` as i16 halves (cos low, sin high),
+    /// four zero words after the last bin, when every factor fits in ±32767 (`pairs16`):
+    /// the SSE2 votes of [`Geom::vote`] take four bins per `pmaddwd`.
+    #[cfg(target_arch = "x86_64")]
+    pairs: [u32; THETA_BINS_MAX + 4],
+    #[cfg(target_arch = "x86_64")]
+    pairs16: bool,
 }
 
 /// (θ bins, ρ bins) for a frame, or `BadBins`.
@@ -303,7 +310,21 @@ impl<'a> Geom<'a> {
             cy,
             k,
             wins: [0; canny::DIR_BINS],
+            #[cfg(target_arch = "x86_64")]
+            pairs: [0; THETA_BINS_MAX + 4],
+            #[cfg(target_arch = "x86_64")]
+            pairs16: false,
         };
+        #[cfg(target_arch = "x86_64")]
+        {
+            let fits = |v: u32| (-32767..=32767).contains(&(v as i32));
+            let mut all = n_theta <= THETA_BINS_MAX;
+            for (e, q) in g.tab.chunks_exact(4).take(n_theta).zip(g.pairs.iter_mut()) {
+                all &= fits(e[0]) && fits(e[1]);
+                *q = (e[0] & 0xFFFF) | (e[1] << 16);
+            }
+            g.pairs16 = all;
+        }
         for d in 0..canny::DIR_BINS {
             let (s, n) = g.window_of(d as u8);
             if let Some(v) = g.wins.get_mut(d) {
@@ -357,7 +378,68 @@ impl<'a> Geom<'a> {
     /// exactly as [`Geom::rho_bin`] computes them.
     #[inline]
     fn vote(&self, acc: &mut [u32], from: usize, count: usize, x: usize, y: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if self.pairs16 {
+            self.vote_sse2(acc, from, count, x, y);
+            return;
+        }
         self.vote_by::<false>(acc, from, count, x, y);
+    }
+
+    /// [`Geom::vote`] with SSE2, four θ bins at a time: `pmaddwd` of the pixel's
+    /// (2x − (w − 1), 2y − (h − 1)), both within ±32767 (frames are below 2^15 px), with
+    /// the bins' (cos, sin) factors gives the same i32 sums as the scalar products (no
+    /// −32768·−32768 pair, as `pairs16` keeps the factors within ±32767, and the sums
+    /// wrap alike); `+ off`, the arithmetic shift by 16 and the clamp to [0, n_ρ − 1]
+    /// (`packs` saturates to ±32767, above any n_ρ ≤ 1024, then `max`, `min`) are the
+    /// scalar ones. The increments are the scalar ones, one per bin.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    #[inline]
+    fn vote_sse2(&self, acc: &mut [u32], from: usize, count: usize, x: usize, y: usize) {
+        use core::arch::x86_64::{
+            _mm_add_epi32, _mm_loadu_si128, _mm_madd_epi16, _mm_max_epi16, _mm_min_epi16,
+            _mm_packs_epi32, _mm_set1_epi16, _mm_set1_epi32, _mm_setzero_si128, _mm_srai_epi32,
+            _mm_storeu_si128,
+        };
+        let xc2 = 2 * x as i32 - self.w1;
+        let yc2 = 2 * y as i32 - self.h1;
+        let xy = (xc2 as u16 as u32 | (yc2 as u16 as u32) << 16) as i32;
+        let top = (self.n_rho - 1).min(1023) as i16;
+        let mut base = from * self.n_rho;
+        let mut t = from;
+        while t < from + count {
+            // four bins' factors (`pairs` has four zero words past the last bin)
+            let Some(q) = self.pairs.get(t..t + 4) else {
+                return;
+            };
+            let mut bins = [0u16; 8];
+            // SAFETY: the SSE2 intrinsics' one precondition is a CPU with SSE2, which
+            // every x86-64 target has (it is in the x86-64 baseline, and this function
+            // only exists for x86-64); `_mm_loadu_si128` reads the 16 bytes of `q` (four
+            // u32) and `_mm_storeu_si128` writes the 16 bytes of `bins` (eight u16), both
+            // unaligned.
+            unsafe {
+                let cs = _mm_loadu_si128(q.as_ptr().cast());
+                let v = _mm_srai_epi32(
+                    _mm_add_epi32(
+                        _mm_madd_epi16(cs, _mm_set1_epi32(xy)),
+                        _mm_set1_epi32(self.off),
+                    ),
+                    16,
+                );
+                let v = _mm_packs_epi32(v, v);
+                let v = _mm_min_epi16(_mm_max_epi16(v, _mm_setzero_si128()), _mm_set1_epi16(top));
+                _mm_storeu_si128(bins.as_mut_ptr().cast(), v);
+            }
+            for &b in bins.iter().take((from + count - t).min(4)) {
+                if let Some(a) = acc.get_mut(base + b as usize) {
+                    *a += 1;
+                }
+                base += self.n_rho;
+            }
+            t += 4;
+        }
     }
 
     /// [`Geom::vote`], or with `UNDO` the same bins each less one.
@@ -1488,6 +1570,48 @@ mod tests {
             [true, true],
             "both the fresh and the carried second round"
         );
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn sse2_votes_equal_the_scalar_votes() {
+        // frames up to 1400 px (2x − (w − 1) spans ±1399) and bins from 1° to 6°
+        for (w, h, theta_step, rho_step) in [
+            (120, 90, 2.0, 3.0),
+            (340, 185, 1.0, 1.5),
+            (1400, 31, 6.0, 3.0),
+            (64, 700, 2.0, 1.5),
+        ] {
+            let p = HoughParams {
+                theta_step,
+                rho_step,
+                ..HoughParams::DEFAULT
+            };
+            let (nt, nr) = dims(w, h, &p).unwrap();
+            let mut tab = [0u32; 4 * THETA_BINS_MAX];
+            let g = Geom::new(w, h, &p, &mut tab);
+            assert!(g.pairs16, "{w}x{h}");
+            let mut a = [0u32; 70_000];
+            let mut b = [0u32; 70_000];
+            let mut st = 7u32;
+            for k in 0..4000 {
+                st = st.wrapping_mul(1664525).wrapping_add(1013904223);
+                let (x, y) = (st as usize % w, (st >> 11) as usize % h);
+                let from = (st >> 3) as usize % nt;
+                let count = (k % 13 + 1).min(nt - from);
+                g.vote(&mut a[..nt * nr], from, count, x, y);
+                g.vote_by::<false>(&mut b[..nt * nr], from, count, x, y);
+            }
+            assert!(a == b, "{w}x{h}, {theta_step}° x {rho_step} px");
+            assert!(a.iter().sum::<u32>() > 10_000);
+        }
+        // a ρ step of 1 px or less makes factors of 32768 or more: the scalar votes are used
+        let p = HoughParams {
+            rho_step: 0.5,
+            ..HoughParams::DEFAULT
+        };
+        let mut tab = [0u32; 4 * THETA_BINS_MAX];
+        assert!(!Geom::new(120, 90, &p, &mut tab).pairs16);
     }
 
     #[test]
