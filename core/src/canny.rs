@@ -1494,17 +1494,25 @@ fn along(step: u8, dir: u8) -> bool {
 fn hysteresis_with<const ALONG: bool>(edges: &mut [u8], w: usize, stack: &mut [u32]) -> u32 {
     let n = edges.len();
     let mut stack_len = 0usize;
-    // 8 pixels at a time: a group where no byte has bit 7 (STRONG, or already an edge)
-    // holds no seed
+    // 8 pixels at a time: only a STRONG byte (bit 7 without bit 6) seeds a chain, so a
+    // group without one is skipped and within a group only those bytes are visited, in
+    // order (each is tested again when visited: a chain grown from an earlier seed may
+    // have taken it); a short tail group has all its bytes visited
     for base in (0..n).step_by(8) {
-        let group = edges
+        let seeds = match edges
             .get(base..base + 8)
             .and_then(|c| <[u8; 8]>::try_from(c).ok())
-            .map_or(u64::MAX, u64::from_le_bytes);
-        if group & 0x8080_8080_8080_8080 == 0 {
-            continue;
-        }
-        for i in base..(base + 8).min(n) {
+        {
+            Some(b) => {
+                let v = u64::from_le_bytes(b);
+                v & !(v << 1) & 0x8080_8080_8080_8080
+            }
+            None => 0x8080_8080_8080_8080,
+        };
+        let mut bits = seeds;
+        while bits != 0 {
+            let i = base + (bits.trailing_zeros() / 8) as usize;
+            bits &= bits - 1;
             if edges.get(i).is_none_or(|&e| e & STATE_MASK != STRONG) {
                 continue;
             }
