@@ -662,18 +662,24 @@ fn one_round<const WEAK: bool>(
         let Some(row) = edges.get_mut(y * w..y * w + w) else {
             continue;
         };
-        // 8 pixels at a time: skip a group with no voter (no bit 7: no edge pixel; for
-        // the weak round no weak-only byte); a short tail group is always looked at
+        // 8 pixels at a time: the group's voters as bit 7 of their bytes (EDGE: both
+        // state bits; for the weak round WEAK_REFUSED: bit 6 alone), visited in order;
+        // a short tail group has every byte looked at
         for (gi, group) in row.chunks_mut(8).enumerate() {
-            let any = match <[u8; 8]>::try_from(&*group) {
-                Ok(a) if WEAK => weak_bytes(u64::from_le_bytes(a)) != 0,
-                Ok(a) => u64::from_le_bytes(a) & 0x8080_8080_8080_8080 != 0,
-                Err(_) => true,
+            let mut voters = match <[u8; 8]>::try_from(&*group) {
+                Ok(a) if WEAK => weak_bytes(u64::from_le_bytes(a)) << 1,
+                Ok(a) => {
+                    let v = u64::from_le_bytes(a);
+                    v & (v << 1) & 0x8080_8080_8080_8080
+                }
+                Err(_) => 0x8080_8080_8080_8080,
             };
-            if !any {
-                continue;
-            }
-            for (k, e) in group.iter_mut().enumerate() {
+            while voters != 0 {
+                let k = (voters.trailing_zeros() / 8) as usize;
+                voters &= voters - 1;
+                let Some(e) = group.get_mut(k) else {
+                    continue;
+                };
                 if WEAK {
                     if *e & 0xC0 != canny::WEAK_REFUSED {
                         continue;
