@@ -46,6 +46,30 @@ pub fn sqrt(x: f32) -> f32 {
     }
 }
 
+/// `x` truncated toward zero, for |x| < 2³¹: `x as i32` there. On x86_64 one `cvttss2si`
+/// without the saturating cast's fix-ups (outside that range, and for NaN, it gives
+/// `i32::MIN` where `as` saturates); elsewhere `x as i32` (the Cortex-M7's `vcvt`
+/// saturates in hardware, one instruction). For callers that have checked the range,
+/// e.g. pixel coordinates inside the frame.
+#[inline]
+pub fn trunc_i32(x: f32) -> i32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use core::arch::x86_64::{_mm_cvttss_si32, _mm_set_ss};
+        #[allow(unsafe_code)]
+        // SAFETY: both intrinsics need only SSE, which every x86_64 target has (it is
+        // part of the x86_64 baseline), and they operate on values in registers: no
+        // memory is read or written.
+        unsafe {
+            _mm_cvttss_si32(_mm_set_ss(x))
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        x as i32
+    }
+}
+
 /// `vsqrt.f32` of the Arm FPU.
 #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
 #[allow(unsafe_code)]
@@ -330,6 +354,36 @@ mod tests {
     fn wrap_pi_maps_three_pi_halves_to_minus_half_pi() {
         let w = wrap_pi(1.5 * core::f32::consts::PI);
         assert!(abs(w + 0.5 * core::f32::consts::PI) < 1e-5);
+    }
+
+    #[test]
+    fn trunc_i32_is_the_cast_inside_its_range() {
+        let mut st = 3u32;
+        for k in 0..100_000 {
+            st = st.wrapping_mul(1664525).wrapping_add(1013904223);
+            // pixel-sized values with fractions, and magnitudes up to 2^31
+            let x = if k % 2 == 0 {
+                (st >> 8) as f32 / 256.0 - 16_000.0
+            } else {
+                f32::from_bits(st & 0x4EFF_FFFF) * if st & 1 == 0 { 1.0 } else { -1.0 }
+            };
+            if x.abs() < 2_147_483_648.0 {
+                assert_eq!(trunc_i32(x), x as i32, "{x}");
+            }
+        }
+        for x in [
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            0.999_999_9,
+            1.0,
+            -1.0,
+            340.49,
+            2_147_483_520.0,
+        ] {
+            assert_eq!(trunc_i32(x), x as i32, "{x}");
+        }
     }
 
     #[test]

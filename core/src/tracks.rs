@@ -572,7 +572,11 @@ pub fn step_evidence(img: ImageView<'_, u8>, line: &Line, min_step: f32) -> (u64
     // [2.5, w − 3.5] (resp. h) and a tap is at most 2.5·|n| ≤ 2.5 (+ an ulp) from it, so
     // x + ½ ∈ (0, w) and truncation is the floor, in the frame (no clamping needed)
     let px = |x: f32, y: f32| -> i32 {
-        let (xi, yi) = ((x + 0.5) as usize, (y + 0.5) as usize);
+        // (`math::trunc_i32`: one instruction, the cast's value for a tap inside the frame)
+        let (xi, yi) = (
+            math::trunc_i32(x + 0.5) as usize,
+            math::trunc_i32(y + 0.5) as usize,
+        );
         data.get(yi * w + xi).map_or(0, |&v| i32::from(v))
     };
     let (wf, hf) = (img.width() as f32, img.height() as f32);
