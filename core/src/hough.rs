@@ -954,13 +954,14 @@ impl Band<'_> {
         let a = self.a0 + s * self.da;
         let b = self.b0 + s * self.da;
         let (a, b) = if a <= b { (a, b) } else { (b, a) };
-        // clamp(v, 0, top) floored: the saturating cast takes negative values and
-        // NaN to 0 and floors the rest, then the top is clamped in integers
-        // (through i32, whose saturating cast takes a few instructions where usize's
-        // takes a dozen: the same values, the top being far below i32::MAX)
+        // clamp(v, 0, top) floored: truncation and max(0) take negative values (and
+        // NaN, which `trunc_i32` sends to i32::MIN) to 0 and floor the rest, then the
+        // top is clamped in integers. |a|, |b| < 2^17 (|da| ≤ 1 along the major axis,
+        // which has |denominator| ≥ ½√2, and s < 2^15), well inside `trunc_i32`'s range,
+        // where it is the cast; one instruction on x86-64 instead of the cast's fix-ups
         let top = self.top;
-        let from = (((a - self.slack) as i32).max(0) as usize).min(top);
-        let to = (((b + self.slack) as i32).max(0) as usize).min(top);
+        let from = (math::trunc_i32(a - self.slack).max(0) as usize).min(top);
+        let to = (math::trunc_i32(b + self.slack).max(0) as usize).min(top);
         (from, to)
     }
 
