@@ -101,6 +101,23 @@ const WEAK: u8 = 0x40;
 pub const WEAK_REFUSED: u8 = WEAK;
 const STRONG: u8 = 0x80;
 
+/// Bit 7 of each byte of `bits` (eight edge-map bytes, little-endian) whose state bits
+/// (`b & 0xC0`) are `state` (0, [`WEAK_REFUSED`], `0x80` or [`EDGE`]), 0 elsewhere: the
+/// word test by which the hysteresis and the Hough passes skip eight pixels at a time
+/// and visit only the bytes in that state. Bit 6 of a byte, shifted up by one, lands on
+/// its own bit 7. Always inlined: with `state` a constant it is two or three word
+/// operations.
+#[inline(always)]
+pub fn state_bytes(bits: u64, state: u8) -> u64 {
+    let hi = if state & 0x80 != 0 { bits } else { !bits };
+    let lo = if state & 0x40 != 0 {
+        bits << 1
+    } else {
+        !(bits << 1)
+    };
+    hi & lo & 0x8080_8080_8080_8080
+}
+
 /// True when the byte marks an edge pixel.
 #[inline]
 pub fn is_edge(b: u8) -> bool {
@@ -1503,10 +1520,7 @@ fn hysteresis_with<const ALONG: bool>(edges: &mut [u8], w: usize, stack: &mut [u
             .get(base..base + 8)
             .and_then(|c| <[u8; 8]>::try_from(c).ok())
         {
-            Some(b) => {
-                let v = u64::from_le_bytes(b);
-                v & !(v << 1) & 0x8080_8080_8080_8080
-            }
+            Some(b) => state_bytes(u64::from_le_bytes(b), STRONG),
             None => 0x8080_8080_8080_8080,
         };
         let mut bits = seeds;
@@ -2229,6 +2243,26 @@ mod tests {
 
     fn abs_p(low: f32, high: f32) -> CannyParams {
         CannyParams::absolute(2.0, low, high)
+    }
+
+    #[test]
+    fn state_bytes_marks_exactly_the_bytes_in_a_state() {
+        // random words against the rule written byte by byte, for all four states
+        let mut s = 12345u64;
+        for _ in 0..20_000 {
+            s = s
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            for state in [0u8, WEAK_REFUSED, STRONG, EDGE] {
+                let mut want = 0u64;
+                for (i, b) in s.to_le_bytes().iter().enumerate() {
+                    if b & STATE_MASK == state {
+                        want |= 0x80 << (8 * i);
+                    }
+                }
+                assert_eq!(state_bytes(s, state), want, "{s:#018x}, state {state:#04x}");
+            }
+        }
     }
 
     #[test]

@@ -611,13 +611,7 @@ fn join_pair(
     let (t0, t1) = (along(s.x1, s.y1), along(s.x2, s.y2));
     let (lo, hi) = (t0.min(t1), t0.max(t1));
     // the gap between the facing ends, along the longer's line
-    let (g0, g1) = if lo >= ll {
-        (ll, lo)
-    } else if hi <= 0.0 {
-        (hi, 0.0)
-    } else {
-        return None;
-    };
+    let (g0, g1) = crate::geometry::facing_gap(lo, hi, ll)?;
     if g1 - g0 > params.join_gap || g1 <= g0 {
         return None;
     }

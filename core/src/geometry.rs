@@ -82,6 +82,20 @@ impl Line {
     }
 }
 
+/// The gap between the stretch [0, `len`] of a line and a stretch [`lo`, `hi`] along the
+/// same line (both measured from one origin), when they are disjoint: (`len`, `lo`) when
+/// the stretch lies beyond, (`hi`, 0) when it lies before; `None` when they overlap or a
+/// bound is NaN. The joins of collinear pieces (detections, tracks) bridge it.
+pub fn facing_gap(lo: f32, hi: f32, len: f32) -> Option<(f32, f32)> {
+    if lo >= len {
+        Some((len, lo))
+    } else if hi <= 0.0 {
+        Some((hi, 0.0))
+    } else {
+        None
+    }
+}
+
 impl LineParams {
     /// Endpoints: p1 = c − l·d, p2 = c + l·d.
     pub fn line(&self) -> Line {
@@ -227,6 +241,17 @@ impl Affine {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn facing_gap_is_between_disjoint_stretches_only() {
+        assert_eq!(facing_gap(12.0, 20.0, 10.0), Some((10.0, 12.0)));
+        assert_eq!(facing_gap(-9.0, -3.0, 10.0), Some((-3.0, 0.0)));
+        // touching ends: an empty gap, for the callers to refuse
+        assert_eq!(facing_gap(10.0, 20.0, 10.0), Some((10.0, 10.0)));
+        assert_eq!(facing_gap(5.0, 20.0, 10.0), None);
+        assert_eq!(facing_gap(-5.0, 2.0, 10.0), None);
+        assert_eq!(facing_gap(f32::NAN, f32::NAN, 10.0), None);
+    }
 
     #[test]
     fn params_round_trip_keeps_direction() {

@@ -612,17 +612,71 @@ struct Carry {
 fn unvote_used(edges: &[u8], w: usize, h: usize, g: &Geom<'_>, acc: &mut [u32]) {
     for (y, row) in edges.chunks_exact(w).take(h).enumerate() {
         for (gi, group) in row.chunks(8).enumerate() {
-            // bit 7 without bit 6 in some byte (a short tail group is always looked at)
-            if let Ok(a) = <[u8; 8]>::try_from(group) {
-                let v = u64::from_le_bytes(a);
-                if v & !(v << 1) & 0x8080_8080_8080_8080 == 0 {
-                    continue;
-                }
-            }
-            for (k, &e) in group.iter().enumerate() {
-                if e & 0xC0 == USED {
+            // the group's USED bytes (a short tail group has every byte looked at)
+            let mut used = match <[u8; 8]>::try_from(group) {
+                Ok(a) => canny::state_bytes(u64::from_le_bytes(a), USED),
+                Err(_) => 0x8080_8080_8080_8080,
+            };
+            while used != 0 {
+                let k = (used.trailing_zeros() / 8) as usize;
+                used &= used - 1;
+                if let Some(&e) = group.get(k).filter(|&&e| e & 0xC0 == USED) {
                     g.unvote(acc, canny::direction(e), gi * 8 + k, y);
                 }
+            }
+        }
+    }
+}
+
+/// Step 1 of [`one_round`]: every voter of `edges` votes in `acc` (the untaken edge
+/// pixels; with `WEAK` the weak pixels Canny refused, each becoming an edge pixel), and
+/// the votes are counted in `c.votes` and `carry.live`.
+#[inline(never)]
+fn vote_pass<const WEAK: bool>(
+    edges: &mut [u8],
+    w: usize,
+    h: usize,
+    g: &Geom<'_>,
+    acc: &mut [u32],
+    carry: &mut Carry,
+    c: &mut HoughCounters,
+) {
+    for y in 0..h {
+        let Some(row) = edges.get_mut(y * w..y * w + w) else {
+            continue;
+        };
+        // 8 pixels at a time: the group's voters as bit 7 of their bytes (EDGE: both
+        // state bits; for the weak round WEAK_REFUSED: bit 6 alone), visited in order;
+        // a short tail group has every byte looked at
+        for (gi, group) in row.chunks_mut(8).enumerate() {
+            let state = if WEAK { canny::WEAK_REFUSED } else { EDGE };
+            let mut voters = match <[u8; 8]>::try_from(&*group) {
+                Ok(a) => canny::state_bytes(u64::from_le_bytes(a), state),
+                Err(_) => 0x8080_8080_8080_8080,
+            };
+            while voters != 0 {
+                let k = (voters.trailing_zeros() / 8) as usize;
+                voters &= voters - 1;
+                let Some(e) = group.get_mut(k) else {
+                    continue;
+                };
+                if WEAK {
+                    if *e & 0xC0 != canny::WEAK_REFUSED {
+                        continue;
+                    }
+                    *e |= EDGE;
+                    c.weak_pixels = c.weak_pixels.saturating_add(1);
+                } else if *e & 0xC0 != EDGE {
+                    continue;
+                }
+                let x = gi * 8 + k;
+                let (s, cnt) = g.window(canny::direction(*e));
+                // the window wraps at 180°: θ bins s.. then 0..
+                let first = cnt.min(g.n_theta - s);
+                g.vote(acc, s, first, x, y);
+                g.vote(acc, 0, cnt - first, x, y);
+                c.votes = c.votes.saturating_add(cnt as u32);
+                carry.live = carry.live.saturating_add(cnt as u32);
             }
         }
     }
@@ -652,53 +706,12 @@ fn one_round<const WEAK: bool>(
 ) {
     // 1. vote (later rounds: only the pixels no segment has taken are still EDGE, and
     // their votes are what the round before left in `acc`: the same counts, integers)
-    if !carry.revote {
-        c.votes = c.votes.saturating_add(carry.live);
-    } else {
+    if carry.revote {
         carry.live = 0;
         acc.iter_mut().for_each(|v| *v = 0);
-    }
-    for y in (0..h).filter(|_| carry.revote) {
-        let Some(row) = edges.get_mut(y * w..y * w + w) else {
-            continue;
-        };
-        // 8 pixels at a time: the group's voters as bit 7 of their bytes (EDGE: both
-        // state bits; for the weak round WEAK_REFUSED: bit 6 alone), visited in order;
-        // a short tail group has every byte looked at
-        for (gi, group) in row.chunks_mut(8).enumerate() {
-            let mut voters = match <[u8; 8]>::try_from(&*group) {
-                Ok(a) if WEAK => weak_bytes(u64::from_le_bytes(a)) << 1,
-                Ok(a) => {
-                    let v = u64::from_le_bytes(a);
-                    v & (v << 1) & 0x8080_8080_8080_8080
-                }
-                Err(_) => 0x8080_8080_8080_8080,
-            };
-            while voters != 0 {
-                let k = (voters.trailing_zeros() / 8) as usize;
-                voters &= voters - 1;
-                let Some(e) = group.get_mut(k) else {
-                    continue;
-                };
-                if WEAK {
-                    if *e & 0xC0 != canny::WEAK_REFUSED {
-                        continue;
-                    }
-                    *e |= EDGE;
-                    c.weak_pixels = c.weak_pixels.saturating_add(1);
-                } else if *e & 0xC0 != EDGE {
-                    continue;
-                }
-                let x = gi * 8 + k;
-                let (s, cnt) = g.window(canny::direction(*e));
-                // the window wraps at 180°: θ bins s.. then 0..
-                let first = cnt.min(g.n_theta - s);
-                g.vote(acc, s, first, x, y);
-                g.vote(acc, 0, cnt - first, x, y);
-                c.votes = c.votes.saturating_add(cnt as u32);
-                carry.live = carry.live.saturating_add(cnt as u32);
-            }
-        }
+        vote_pass::<WEAK>(edges, w, h, g, acc, carry, c);
+    } else {
+        c.votes = c.votes.saturating_add(carry.live);
     }
     // a bin the previous round walked holds only pixels its runs refused: walking it
     // again finds nothing, so it is no peak (and no longer hides its neighbours)
@@ -1063,14 +1076,6 @@ impl Band<'_> {
     }
 }
 
-/// Bit 6 of each byte of `bits` (eight edge-map bytes) whose state is
-/// [`canny::WEAK_REFUSED`] (bit 6 without bit 7), 0 elsewhere: a byte's bit 7 shifted
-/// right by one lands on its own bit 6.
-#[inline]
-fn weak_bytes(bits: u64) -> u64 {
-    bits & 0x4040_4040_4040_4040 & !(bits >> 1)
-}
-
 /// Step 6: merges segments of one edge, longest first.
 #[inline(never)]
 fn merge(segs: &mut Segments, p: &HoughParams, c: &mut HoughCounters) {
@@ -1323,25 +1328,6 @@ mod tests {
         };
         let (s2, _) = detect_lines(&img, &long);
         assert_eq!(on_step(&s2), 0, "{s2:?}");
-    }
-
-    #[test]
-    fn weak_bytes_marks_exactly_the_refused_weak_bytes() {
-        // random words against the rule written byte by byte
-        let mut s = 12345u64;
-        for _ in 0..20_000 {
-            s = s
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            let bits = s;
-            let mut want = 0u64;
-            for (i, b) in bits.to_le_bytes().iter().enumerate() {
-                if b & 0xC0 == canny::WEAK_REFUSED {
-                    want |= 0x40 << (8 * i);
-                }
-            }
-            assert_eq!(weak_bytes(bits), want, "{bits:#018x}");
-        }
     }
 
     #[test]

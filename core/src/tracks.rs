@@ -1540,13 +1540,7 @@ fn join_fragments<S: EdgeScorer>(out: &mut Tracks, scorer: &S, params: &TrackPar
 fn joined<S: EdgeScorer>(a: &Track, b: &Track, scorer: &S, params: &TrackParams) -> Option<Line> {
     let (b0, b1) = collinear_span(&a.line, &b.line)?;
     let la = a.line.length();
-    let (g0, g1) = if b0 >= la {
-        (la, b0)
-    } else if b1 <= 0.0 {
-        (b1, 0.0)
-    } else {
-        return None;
-    };
+    let (g0, g1) = crate::geometry::facing_gap(b0, b1, la)?;
     if !(g1 - g0 > 0.0 && g1 - g0 <= params.join_gap) {
         return None;
     }
@@ -1727,6 +1721,8 @@ mod tests {
         assert_eq!(run(&hidden, frags(75.0, 110.0), &p).len(), 2);
         // a gap longer than join_gap, or off: both stay
         assert_eq!(run(&clear, frags(85.0, 110.0), &p).len(), 2);
+        let off = TrackParams { join_gap: 0.0, ..p };
+        assert_eq!(run(&clear, frags(75.0, 110.0), &off).len(), 2);
         // (the pool calls it only with join_gap > 0, which the defaults leave off)
         assert_eq!(TrackParams::DEFAULT.join_gap, 0.0);
         // the other orientation (the edge's other side) or 2 px off the line: no join

@@ -21,10 +21,7 @@ use std::path::PathBuf;
 struct CpuTime(WallTime);
 
 fn thread_cpu_ns() -> u64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
-        .unwrap_or(0)
+    snowline::bench::thread_sched().map_or(0, |(on_cpu, _)| on_cpu)
 }
 
 impl Measurement for CpuTime {

@@ -70,6 +70,15 @@ fn parse_stat_cpu(s: &str) -> Option<(u64, u64)> {
     Some((*v.get(7)?, v.iter().sum()))
 }
 
+/// This thread's (time on a CPU, time waiting for one) so far, nanoseconds, from
+/// `/proc/thread-self/schedstat`; `None` off Linux. The flow benchmark's CPU-time
+/// measurement reads it too.
+pub fn thread_sched() -> Option<(u64, u64)> {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| parse_schedstat(&s))
+}
+
 /// What the timing was worth: how much of the timed wall clock the thread spent on a
 /// CPU, waiting for one, and how much of the machine's CPU time its host stole (a
 /// virtual machine's neighbours), read from `/proc` before and after the timed frames.
@@ -81,10 +90,11 @@ struct Clocks {
 
 impl Clocks {
     fn now() -> Self {
-        let read = |p: &str| std::fs::read_to_string(p).ok();
         Self {
-            sched: read("/proc/thread-self/schedstat").and_then(|s| parse_schedstat(&s)),
-            stat: read("/proc/stat").and_then(|s| parse_stat_cpu(&s)),
+            sched: thread_sched(),
+            stat: std::fs::read_to_string("/proc/stat")
+                .ok()
+                .and_then(|s| parse_stat_cpu(&s)),
             at: Instant::now(),
         }
     }
