@@ -568,6 +568,9 @@ pub struct FlowReport {
     pub solves: u32,
     /// Whether the previous motion was used as the starting point.
     pub warm_started: bool,
+    /// Whether the previous frame's pyramid came from the cache
+    /// ([`Flow::estimate_cached`]) instead of being built again.
+    pub cached_previous: bool,
     /// Outcome.
     pub reason: NoMotion,
 }
@@ -590,8 +593,33 @@ impl FlowReport {
         uncertainty: 0.0,
         solves: 0,
         warm_started: false,
+        cached_previous: false,
         reason: NoMotion::NoPrevious,
     };
+}
+
+/// `u16` values of the pyramid cache ([`Flow::estimate_cached`]) for a `w`×`h` frame:
+/// the current frame's level-0 and level-1 halves (taint bits included) and the frame
+/// itself, two bytes per value, to recognise it when it comes back as the previous one.
+pub const fn cache_len(w: usize, h: usize) -> usize {
+    w * h + w.div_ceil(2) * h.div_ceil(2) + (w * h).div_ceil(2)
+}
+
+/// What the pyramid cache holds: the frame size and every setting its halves depend on.
+/// The frame's bytes are in the cache itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct CacheKey {
+    w: u32,
+    h: u32,
+    sigma: u32,
+    saturation: Option<u8>,
+    /// Level 0 was built from the frames (not skipped for a coarser finest level).
+    level0: bool,
+    /// Level 1 is the despeckled one, with this opening radius (0: reduced from level 0,
+    /// which the cache does not hold).
+    despeckle: u8,
+    /// Speck marks on level 0 (0: none).
+    speck_level: u8,
 }
 
 /// `u32` scratch words the estimator needs for a `w`×`h` frame: the five pyramid
@@ -646,6 +674,8 @@ pub struct Flow {
     /// A caller's guess for the next frame's motion (previous → current).
     prior: Option<Affine>,
     report: FlowReport,
+    /// What the caller's pyramid cache holds (`None`: nothing usable).
+    cached: Option<CacheKey>,
 }
 
 impl Default for Flow {
@@ -720,6 +750,7 @@ impl Flow {
             size: (0, 0),
             prior: None,
             report: FlowReport::EMPTY,
+            cached: None,
         }
     }
 
@@ -783,6 +814,57 @@ impl Flow {
         params: &FlowParams,
         words: &mut [u32],
         bytes: &mut [u8],
+        probe: F,
+    ) -> Motion {
+        self.run(prev, cur, params, words, bytes, None, probe)
+    }
+
+    /// [`Flow::estimate`] for a stream of frames: `cache` (at least [`cache_len`]
+    /// values; shorter means no cache) keeps the current frame's pyramid halves, and
+    /// when the next call's `prev` is that frame, byte for byte, with the same settings,
+    /// its halves are taken from there instead of built again. The result is the same
+    /// bits as [`Flow::estimate`]'s (`FlowReport::cached_previous` says which way it
+    /// went); the previous frame's half of the level-0 smoothing and of the despeckled
+    /// level 1 is about a fifth of an estimate.
+    ///
+    /// The check is exact: the cache holds a copy of the frame and compares it with
+    /// `prev`, so a caller that passes any other frame only loses the saving.
+    pub fn estimate_cached(
+        &mut self,
+        prev: ImageView<'_, u8>,
+        cur: ImageView<'_, u8>,
+        params: &FlowParams,
+        words: &mut [u32],
+        bytes: &mut [u8],
+        cache: &mut [u16],
+    ) -> Motion {
+        self.run(prev, cur, params, words, bytes, Some(cache), |_| {})
+    }
+
+    /// [`Flow::estimate_cached`] with [`Flow::estimate_probed`]'s `probe`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn estimate_cached_probed<F: FnMut(FlowPhase)>(
+        &mut self,
+        prev: ImageView<'_, u8>,
+        cur: ImageView<'_, u8>,
+        params: &FlowParams,
+        words: &mut [u32],
+        bytes: &mut [u8],
+        cache: &mut [u16],
+        probe: F,
+    ) -> Motion {
+        self.run(prev, cur, params, words, bytes, Some(cache), probe)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run<F: FnMut(FlowPhase)>(
+        &mut self,
+        prev: ImageView<'_, u8>,
+        cur: ImageView<'_, u8>,
+        params: &FlowParams,
+        words: &mut [u32],
+        bytes: &mut [u8],
+        cache: Option<&mut [u16]>,
         mut probe: F,
     ) -> Motion {
         let size = (cur.width(), cur.height());
@@ -796,16 +878,27 @@ impl Flow {
                 .then(|| self.last_good.inverse())
                 .flatten(),
         };
+        // the cache is trusted only by what this call writes into it
+        let cached = self.cached.take();
         let result = if params.enabled {
-            estimate_with(
+            let cache = cache.map(|c| Cache {
+                data: c,
+                key: cached,
+                wrote: None,
+            });
+            let mut cache = cache;
+            let r = estimate_with(
                 prev,
                 cur,
                 &Config::of(params),
                 warm,
                 words,
                 bytes,
+                cache.as_mut(),
                 &mut probe,
-            )
+            );
+            self.cached = cache.and_then(|c| c.wrote);
+            r
         } else {
             Err((NoMotion::Unavailable, FlowReport::EMPTY))
         };
@@ -857,13 +950,56 @@ pub fn one_step(
         max_misfit: params.max_misfit,
         ..FlowParams::THESIS
     });
-    match estimate_with(prev, cur, &cfg, None, words, bytes, &mut |_| {}) {
+    match estimate_with(prev, cur, &cfg, None, words, bytes, None, &mut |_| {}) {
         Ok((map, report)) => Ok((report.thesis, map, report)),
         Err((reason, _)) => Err(reason),
     }
 }
 
 type Outcome = Result<(Affine, FlowReport), (NoMotion, FlowReport)>;
+
+/// The caller's pyramid cache during one estimate.
+struct Cache<'a> {
+    data: &'a mut [u16],
+    /// What it held before the call.
+    key: Option<CacheKey>,
+    /// What it holds now (`None`: nothing usable).
+    wrote: Option<CacheKey>,
+}
+
+/// Bytes `a` packed two per value (little-endian), equal to `packed`.
+fn same_frame(a: &[u8], packed: &[u16]) -> bool {
+    let Some(packed) = packed.get(..a.len().div_ceil(2)) else {
+        return false;
+    };
+    // 64 bytes at a time without an early exit inside (vectorises), then the rest
+    const C: usize = 64;
+    let (bytes, words) = (a.chunks_exact(C), packed.chunks_exact(C / 2));
+    let (br, wr) = (bytes.remainder(), words.remainder());
+    for (b, q) in bytes.zip(words) {
+        let diff = b.chunks_exact(2).zip(q).fold(0u16, |d, (p, &q)| {
+            d | (u16::from_le_bytes([p[0], p[1]]) ^ q)
+        });
+        if diff != 0 {
+            return false;
+        }
+    }
+    br.chunks(2)
+        .zip(wr)
+        .all(|(p, &q)| u16::from_le_bytes([p[0], p.get(1).copied().unwrap_or(0)]) == q)
+}
+
+/// Writes the bytes of `a` two per value into `packed` (an odd last byte alone).
+fn pack_frame(a: &[u8], packed: &mut [u16]) {
+    let pairs = a.chunks_exact(2);
+    let (n, last) = (pairs.len(), pairs.remainder().first().copied());
+    for (q, p) in packed.iter_mut().zip(pairs) {
+        *q = u16::from_le_bytes([p[0], p[1]]);
+    }
+    if let (Some(b), Some(q)) = (last, packed.get_mut(n)) {
+        *q = b as u16;
+    }
+}
 
 /// What one solve did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -990,6 +1126,7 @@ fn choose_blocks<'a>(
     select::select(l1, lw1, lh1, w0, h0, fraction, region).map(|(m, _)| m)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn estimate_with<F: FnMut(FlowPhase)>(
     prev: ImageView<'_, u8>,
     cur: ImageView<'_, u8>,
@@ -997,6 +1134,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
     warm: Option<Affine>,
     words: &mut [u32],
     bytes: &mut [u8],
+    cache: Option<&mut Cache<'_>>,
     probe: &mut F,
 ) -> Outcome {
     let mut report = FlowReport::EMPTY;
@@ -1023,7 +1161,48 @@ fn estimate_with<F: FnMut(FlowPhase)>(
     let finest = cfg.finest.min(levels - 1);
     let despeckle =
         levels > 1 && cfg.despeckle > 0 && bytes.len() >= pyramid::open_bytes(w, cfg.despeckle);
-    if finest == 0 || !despeckle {
+    let level0 = finest == 0 || !despeckle;
+    // sizes fit u32 (a pyramid this large would not fit any scratch); the radius is at
+    // most DESPECKLE_MAX
+    let key = CacheKey {
+        w: w as u32,
+        h: h as u32,
+        sigma: cfg.sigma.to_bits(),
+        saturation: cfg.saturation,
+        level0,
+        despeckle: if despeckle { cfg.despeckle as u8 } else { 0 },
+        speck_level: if despeckle && finest == 0 {
+            cfg.speck_level
+        } else {
+            0
+        },
+    };
+    let n1 = layout.dims[1].0 * layout.dims[1].1;
+    // the cache: level 0's halves, level 1's, the frame (two bytes per value)
+    let cache = cache.filter(|c| c.data.len() >= cache_len(w, h));
+    let hit = cache
+        .as_ref()
+        .is_some_and(|c| c.key == Some(key) && same_frame(prev.data(), &c.data[w * h + n1..]));
+    let halves = if hit {
+        let c = cache.as_ref().map(|c| &*c.data).unwrap_or(&[]);
+        let (c0, c1) = c.split_at(w * h);
+        if level0 {
+            for (p, &v) in planes[..w * h].iter_mut().zip(c0) {
+                *p = v as u32;
+            }
+        }
+        if despeckle {
+            let o1 = layout.offset[1];
+            for (p, &v) in planes[o1..o1 + n1].iter_mut().zip(&c1[..n1]) {
+                *p = v as u32;
+            }
+        }
+        report.cached_previous = true;
+        pyramid::Halves::CurrentOnly
+    } else {
+        pyramid::Halves::Both
+    };
+    if level0 {
         let kernel = pyramid::Kernel::gaussian(cfg.sigma);
         pyramid::smooth_level0(
             prev.data(),
@@ -1035,6 +1214,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
             &mut planes[..w * h],
             ring,
             bytes,
+            halves,
         );
         probe(FlowPhase::Smoothed);
     }
@@ -1059,6 +1239,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
                 dst,
                 bytes,
                 specks,
+                halves,
             );
         } else {
             let src = &lo[layout.offset[k - 1]..layout.offset[k - 1] + sw * sh];
@@ -1067,6 +1248,24 @@ fn estimate_with<F: FnMut(FlowPhase)>(
         if k == 1 {
             probe(FlowPhase::Level1Built);
         }
+    }
+    // keep the current frame's halves for the next call
+    if let Some(c) = cache {
+        let (c0, rest) = c.data.split_at_mut(w * h);
+        let (c1, cf) = rest.split_at_mut(n1);
+        if level0 {
+            for (v, &p) in c0.iter_mut().zip(&planes[..w * h]) {
+                *v = (p >> 16) as u16;
+            }
+        }
+        if despeckle {
+            let o1 = layout.offset[1];
+            for (v, &p) in c1.iter_mut().zip(&planes[o1..o1 + n1]) {
+                *v = (p >> 16) as u16;
+            }
+        }
+        pack_frame(cur.data(), cf);
+        c.wrote = Some(key);
     }
     probe(FlowPhase::Pyramid);
     // without a saturation level or speck marks no pixel is tainted
@@ -1299,6 +1498,7 @@ mod tests {
             &mut planes[..W * H],
             ring,
             &mut bytes,
+            pyramid::Halves::Both,
         );
         words
     }
@@ -1558,6 +1758,151 @@ mod tests {
         for m in [m1, m2] {
             assert!(m.valid && m.map.mean_endpoint_error(&truth, W as f32, H as f32) < 0.1);
         }
+    }
+
+    /// Frame `k` of a stream: the texture turned, zoomed and shifted a little more on
+    /// every frame, with bright specks (snow, for the speck marks) and a saturated patch
+    /// (for the taint of levels 0 and 1) that move independently of it.
+    fn stream_frame(k: usize) -> TestBuf<u8> {
+        let kf = k as f32;
+        let m = rotation_zoom(0.4 * kf, 0.004 * kf, 1.3 * kf, -0.8 * kf);
+        let inv = m.inverse().unwrap();
+        let mut a = TestBuf::new(0u8, W * H);
+        for y in 0..H {
+            for x in 0..W {
+                let (sx, sy) = inv.apply(x as f32, y as f32);
+                a[y * W + x] = math::clamp(math::round(texture(sx, sy)), 0.0, 255.0) as u8;
+            }
+        }
+        for s in 0..9 {
+            let (x, y) = ((s * 31 + k * 17) % (W - 2), (s * 23 + k * 11) % (H - 2));
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                a[(y + dy) * W + x + dx] = 235;
+            }
+        }
+        // wider than the opening: level 1 keeps it (and its taint)
+        let (px, py) = ((k * 7) % (W - 8), (k * 5) % (H - 8));
+        for dy in 0..7 {
+            for dx in 0..7 {
+                a[(py + dy) * W + px + dx] = 255;
+            }
+        }
+        a
+    }
+
+    /// Every bit of a motion and a report but `cached_previous`.
+    fn outcome_bits(m: &Motion, r: &FlowReport) -> [u32; 22] {
+        let t = &r.thesis;
+        let a = &m.map;
+        [
+            a.a11.to_bits(),
+            a.a12.to_bits(),
+            a.a21.to_bits(),
+            a.a22.to_bits(),
+            a.tx.to_bits(),
+            a.ty.to_bits(),
+            m.valid as u32,
+            m.reason as u32,
+            t.vx0.to_bits(),
+            t.vy0.to_bits(),
+            t.d.to_bits(),
+            t.r.to_bits(),
+            t.s1.to_bits(),
+            t.s2.to_bits(),
+            r.rcond.to_bits(),
+            r.energy.to_bits(),
+            r.used.to_bits(),
+            r.residual.to_bits(),
+            r.uncertainty.to_bits(),
+            r.solves,
+            r.warm_started as u32,
+            r.reason as u32,
+        ]
+    }
+
+    #[test]
+    fn the_pyramid_cache_gives_the_same_bits_and_is_used_only_for_the_last_frame() {
+        let frames: [TestBuf<u8>; 11] = core::array::from_fn(stream_frame);
+        let p = FlowParams::DEFAULT;
+        let coarse = FlowParams {
+            finest_level: 1,
+            ..p
+        };
+        let plain = FlowParams {
+            despeckle: 0,
+            saturation: 256,
+            ..p
+        };
+        // (previous, current, settings, whether the cache holds the previous frame)
+        let calls = [
+            (0, 1, p, false),
+            (1, 2, p, true),
+            (2, 3, p, true),
+            (3, 4, coarse, false), // other settings: other halves
+            (4, 5, coarse, true),
+            (5, 6, plain, false),
+            (6, 7, plain, true),
+            (2, 8, p, false), // not the last frame
+            (8, 9, p, true),
+            (9, 9, p, true), // the same frame twice
+            (9, 10, p, true),
+        ];
+        assert!(p.despeckle > 0 && p.speck_level > 0 && p.saturation < 256);
+        let (mut words, mut bytes) = scratch();
+        let (mut words2, mut bytes2) = scratch();
+        let mut cache = TestBuf::new(0u16, cache_len(W, H));
+        let (mut plain_flow, mut cached_flow, mut short_flow) =
+            (Flow::new(), Flow::new(), Flow::new());
+        let mut short = TestBuf::new(0u16, cache_len(W, H) - 1);
+        for (i, &(a, b, params, hit)) in calls.iter().enumerate() {
+            let (va, vb) = (v(&frames[a]), v(&frames[b]));
+            let m0 = plain_flow.estimate(va, vb, &params, &mut words, &mut bytes);
+            let r0 = *plain_flow.report();
+            let m1 =
+                cached_flow.estimate_cached(va, vb, &params, &mut words2, &mut bytes2, &mut cache);
+            let r1 = *cached_flow.report();
+            assert_eq!(outcome_bits(&m0, &r0), outcome_bits(&m1, &r1), "call {i}");
+            assert_eq!(r1.cached_previous, hit, "call {i}");
+            assert!(m0.valid, "call {i}: {r0:?}");
+            let m2 =
+                short_flow.estimate_cached(va, vb, &params, &mut words2, &mut bytes2, &mut short);
+            assert_eq!(
+                outcome_bits(&m0, &r0),
+                outcome_bits(&m2, short_flow.report())
+            );
+            assert!(!short_flow.report().cached_previous, "call {i}");
+        }
+        // the cache's copy of the frame is what decides: one byte changed, no hit
+        let mut other = stream_frame(10);
+        other[W * H / 2] ^= 1;
+        cached_flow.estimate_cached(
+            v(&other),
+            v(&frames[0]),
+            &p,
+            &mut words2,
+            &mut bytes2,
+            &mut cache,
+        );
+        assert!(!cached_flow.report().cached_previous);
+        // and a failed call leaves nothing to trust
+        let mut tiny = TestBuf::new(0u32, 10);
+        cached_flow.estimate_cached(
+            v(&frames[0]),
+            v(&frames[1]),
+            &p,
+            &mut tiny,
+            &mut bytes2,
+            &mut cache,
+        );
+        cached_flow.estimate_cached(
+            v(&frames[1]),
+            v(&frames[2]),
+            &p,
+            &mut words2,
+            &mut bytes2,
+            &mut cache,
+        );
+        assert!(!cached_flow.report().cached_previous);
     }
 
     #[test]

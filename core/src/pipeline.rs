@@ -253,6 +253,8 @@ pub struct Budget {
     pub scratch: usize,
     /// Motion estimator state.
     pub flow: usize,
+    /// The motion estimator's pyramid cache (0 when the preset has none).
+    pub flow_cache: usize,
     /// Tracker pool.
     pub tracks: usize,
     /// The frame's output (tracks, detections, motion, counters).
@@ -280,13 +282,17 @@ pub enum Stage {
 }
 
 /// The whole pipeline state for frames up to `W`×`H` (`PIX = W·H`), median window
-/// up to `T`, and `SCR` scratch words.
+/// up to `T`, `SCR` scratch words and `FC` values of the motion estimator's pyramid
+/// cache (0: none; else at least [`flow::cache_len`]`(W, H)`). The cache changes no
+/// output: it keeps each frame's pyramid halves for the next frame's estimate, a fifth
+/// of the motion stage, for about 3.5 bytes per pixel.
 pub struct Pipeline<
     const W: usize,
     const H: usize,
     const PIX: usize,
     const T: usize,
     const SCR: usize,
+    const FC: usize,
 > {
     params: Params,
     median: TemporalMedian<PIX, T>,
@@ -302,14 +308,22 @@ pub struct Pipeline<
     bg_frames: u32,
     scratch: Scratch<PIX, SCR>,
     flow: Flow,
+    /// The current frame's pyramid halves and the frame, for the next estimate.
+    flow_cache: [u16; FC],
     tracks: TrackPool,
     output: Output,
     totals: Counters,
     frame: u64,
 }
 
-impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR: usize>
-    Pipeline<W, H, PIX, T, SCR>
+impl<
+        const W: usize,
+        const H: usize,
+        const PIX: usize,
+        const T: usize,
+        const SCR: usize,
+        const FC: usize,
+    > Pipeline<W, H, PIX, T, SCR, FC>
 {
     const CHECK: () = {
         assert!(PIX == W * H, "PIX must equal W * H");
@@ -322,6 +336,10 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
         assert!(
             SCR >= detect::scratch_words(W, H),
             "SCR too small for the detector"
+        );
+        assert!(
+            FC == 0 || FC >= flow::cache_len(W, H),
+            "FC must be 0 or at least flow::cache_len(W, H)"
         );
     };
 
@@ -343,6 +361,7 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
             frames: 2 * size_of::<[u8; PIX]>(),
             scratch: size_of::<Scratch<PIX, SCR>>(),
             flow: size_of::<Flow>(),
+            flow_cache: size_of::<[u16; FC]>(),
             tracks: size_of::<TrackPool>(),
             output: size_of::<Output>(),
             scalars,
@@ -366,6 +385,7 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
             bg_frames: 0,
             scratch: Scratch::new(),
             flow: Flow::new(),
+            flow_cache: [0; FC],
             tracks: TrackPool::new(),
             output: Output::EMPTY,
             totals: Counters::ZERO,
@@ -505,12 +525,13 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
                 ImageView::new(&self.prev[..n], w, h),
                 ImageView::new(&self.cur[..n], w, h),
             ) {
-                (Ok(a), Ok(b)) => self.flow.estimate(
+                (Ok(a), Ok(b)) => self.flow.estimate_cached(
                     a,
                     b,
                     &p.flow,
                     &mut self.scratch.words,
                     &mut self.scratch.bytes,
+                    &mut self.flow_cache,
                 ),
                 _ => Motion::NONE,
             }
@@ -578,8 +599,14 @@ impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR
     }
 }
 
-impl<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR: usize> Default
-    for Pipeline<W, H, PIX, T, SCR>
+impl<
+        const W: usize,
+        const H: usize,
+        const PIX: usize,
+        const T: usize,
+        const SCR: usize,
+        const FC: usize,
+    > Default for Pipeline<W, H, PIX, T, SCR, FC>
 {
     fn default() -> Self {
         Self::new()
@@ -597,6 +624,53 @@ mod tests {
         let e = p.step(&crate::ingest::Frame::gray(&px, 100, 100));
         assert!(matches!(e, Err(super::PipelineError::Ingest(_))));
         assert_eq!(p.totals().frames, 0);
+    }
+
+    /// Frame `k` of a 64x48 stream: two bars and a texture drifting a pixel and a bit
+    /// per frame, with specks of snow that do not follow them.
+    fn drifting(k: usize) -> [u8; 64 * 48] {
+        let mut f = [0u8; 64 * 48];
+        let (dx, dy) = (1.3 * k as f32, 0.4 * k as f32);
+        for (i, p) in f.iter_mut().enumerate() {
+            let (x, y) = ((i % 64) as f32 - dx, (i / 64) as f32 - dy);
+            let tex = 40.0 + 12.0 * crate::math::sin(0.5 * x + 0.3 * y);
+            let bar = crate::math::rem_euclid(y - 0.3 * x, 24.0) < 6.0;
+            *p = (tex + if bar { 70.0 } else { 0.0 }) as u8;
+        }
+        for s in 0..6 {
+            f[(s * 523 + k * 97) % (64 * 48)] = 250;
+        }
+        f
+    }
+
+    #[test]
+    fn the_pyramid_cache_changes_no_output() {
+        type NoCache =
+            super::Pipeline<64, 48, { 64 * 48 }, 3, { crate::preset::scratch_words(64, 48) }, 0>;
+        let (mut a, mut b) = (Tiny::new(), NoCache::new());
+        let (mut valid, mut tracked) = (0, 0);
+        for k in 0..40 {
+            let f = drifting(k);
+            let frame = crate::ingest::Frame::gray(&f, 64, 48);
+            let (x, y) = (a.step(&frame).unwrap(), b.step(&frame).unwrap());
+            assert_eq!(x.motion, y.motion, "frame {k}");
+            assert_eq!(x.tracks, y.tracks, "frame {k}");
+            assert_eq!(x.detections, y.detections, "frame {k}");
+            assert_eq!(x.counters, y.counters, "frame {k}");
+            valid += x.motion.valid as usize;
+            tracked += !x.tracks.is_empty() as usize;
+            if k == 20 {
+                // a setting of the flow's pyramid changes mid-stream: the cache is redone
+                for p in [&mut a.params, &mut b.params] {
+                    p.flow.despeckle = 1;
+                }
+            }
+        }
+        assert!(
+            valid >= 30 && tracked >= 20,
+            "{valid} motions, {tracked} frames tracked"
+        );
+        assert!(a.flow.report().cached_previous && !b.flow.report().cached_previous);
     }
 
     #[test]

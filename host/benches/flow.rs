@@ -2,6 +2,12 @@
 //! robust weights), the thesis's one-step estimate, and a naive f32 one-step in the same
 //! process as the baseline for a ratio.
 //!
+//! `full_cached` is the full estimate as a stream runs it (`Flow::estimate_cached`, what
+//! the `Sd` pipeline calls): the previous frame's pyramid halves come from the cache the
+//! call before filled. Each sample starts from a copy of a state primed with the first
+//! frame as the current one (the copy is set-up, not timed), so it is the same a → b
+//! problem as `full`, with a fresh estimator (no warm start) in both.
+//!
 //! `cargo bench -p snowline --bench flow` (frames from `fixtures/flow/`).
 //!
 //! The machine is shared, so next to criterion's wall-clock group (`flow_340x185`)
@@ -11,8 +17,8 @@
 //! so that group takes 30 equal samples of ≈ 0.2 s. Off Linux only wall time runs.
 
 use criterion::measurement::{Measurement, ValueFormatter, WallTime};
-use criterion::{black_box, BenchmarkGroup, Criterion, SamplingMode};
-use snowline_core::flow::{one_step, scratch_words, Flow, FlowParams};
+use criterion::{black_box, BatchSize, BenchmarkGroup, Criterion, SamplingMode};
+use snowline_core::flow::{cache_len, one_step, scratch_words, Flow, FlowParams};
 use snowline_core::image::ImageView;
 use snowline_core::math;
 use std::path::PathBuf;
@@ -181,6 +187,34 @@ fn run<M: Measurement>(g: &mut BenchmarkGroup<'_, M>) {
                 let mut f = Flow::new();
                 black_box(f.estimate(va, vb, &FlowParams::DEFAULT, &mut words, &mut bytes))
             })
+        });
+        // primed: the last call's current frame is `a`; the timed call does not warm
+        // start (a fresh estimator in `full` has no motion to start from either)
+        let cold = FlowParams {
+            warm_start: false,
+            ..FlowParams::DEFAULT
+        };
+        let mut primed = (Flow::new(), vec![0u16; cache_len(W, H)]);
+        primed
+            .0
+            .estimate_cached(vb, va, &cold, &mut words, &mut bytes, &mut primed.1);
+        {
+            let (mut f, mut cache) = primed.clone();
+            let m = f.estimate_cached(va, vb, &cold, &mut words, &mut bytes, &mut cache);
+            let fresh = Flow::new().estimate(va, vb, &FlowParams::DEFAULT, &mut words, &mut bytes);
+            assert!(
+                f.report().cached_previous && m == fresh,
+                "{name}: not the same estimate"
+            );
+        }
+        g.bench_function(format!("full_cached/{name}"), |bn| {
+            bn.iter_batched_ref(
+                || primed.clone(),
+                |(f, cache)| {
+                    black_box(f.estimate_cached(va, vb, &cold, &mut words, &mut bytes, cache))
+                },
+                BatchSize::SmallInput,
+            )
         });
         g.bench_function(format!("one_step/{name}"), |bn| {
             bn.iter(|| {

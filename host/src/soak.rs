@@ -539,8 +539,15 @@ fn median_f64(mut v: Vec<f64>) -> f64 {
 }
 
 /// Runs the soak on `p`; `progress` sees each window as it ends.
-fn soak_on<const W: usize, const H: usize, const PIX: usize, const T: usize, const SCR: usize>(
-    p: &mut Pipeline<W, H, PIX, T, SCR>,
+fn soak_on<
+    const W: usize,
+    const H: usize,
+    const PIX: usize,
+    const T: usize,
+    const SCR: usize,
+    const FC: usize,
+>(
+    p: &mut Pipeline<W, H, PIX, T, SCR, FC>,
     cfg: &SoakConfig,
     preset: &'static str,
     progress: &mut dyn FnMut(&WindowStats),

@@ -37,14 +37,22 @@ fn presets() -> [Preset; 2] {
 /// (key, bytes) rows of one preset's table, in document order.
 fn rows(p: &Preset) -> Vec<(&'static str, usize)> {
     let b = &p.budget;
-    let parts =
-        b.median + b.background + b.frames + b.scratch + b.flow + b.tracks + b.output + b.scalars;
+    let parts = b.median
+        + b.background
+        + b.frames
+        + b.scratch
+        + b.flow
+        + b.flow_cache
+        + b.tracks
+        + b.output
+        + b.scalars;
     vec![
         ("median", b.median),
         ("background", b.background),
         ("frames", b.frames),
         ("scratch", b.scratch),
         ("flow", b.flow),
+        ("flow_cache", b.flow_cache),
         ("tracks", b.tracks),
         ("output", b.output),
         ("scalars", b.scalars),
@@ -160,6 +168,12 @@ fn big_buffers_follow_their_formulas() {
             "{} scratch",
             p.name
         );
+        // the pyramid cache: level-0 and level-1 halves and the frame, two bytes a
+        // value; the host preset has it, the 1 MiB one does not
+        let cache = 2 * (pix + p.w.div_ceil(2) * p.h.div_ceil(2) + pix.div_ceil(2));
+        assert_eq!(2 * snowline_core::flow::cache_len(p.w, p.h), cache);
+        let want = if p.name == "Compact" { 0 } else { cache };
+        assert_eq!(b.flow_cache, want, "{} flow_cache", p.name);
     }
 }
 

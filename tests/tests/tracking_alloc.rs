@@ -128,8 +128,9 @@ fn busy_detector<
     const PIX: usize,
     const T: usize,
     const S: usize,
+    const FC: usize,
 >(
-    p: &mut snowline_core::Pipeline<PW, PH, PIX, T, S>,
+    p: &mut snowline_core::Pipeline<PW, PH, PIX, T, S, FC>,
     min_length: f64,
 ) {
     p.set("detect", "min_votes", 12.0).unwrap();
@@ -153,8 +154,9 @@ fn watched_run<
     const PIX: usize,
     const T: usize,
     const S: usize,
+    const FC: usize,
 >(
-    p: &mut snowline_core::Pipeline<PW, PH, PIX, T, S>,
+    p: &mut snowline_core::Pipeline<PW, PH, PIX, T, S, FC>,
     frames: &[Vec<u8>],
     (w, h): (usize, usize),
     steps: usize,

@@ -149,15 +149,49 @@ pub fn smooth_level0(
     plane: &mut [u32],
     tmp: &mut [u32],
     flags: &mut [u8],
+    halves: Halves,
+) {
+    match halves {
+        Halves::Both => {
+            smooth_radius::<true>(prev, cur, w, h, kernel, saturation, plane, tmp, flags)
+        }
+        Halves::CurrentOnly => {
+            smooth_radius::<false>(prev, cur, w, h, kernel, saturation, plane, tmp, flags)
+        }
+    }
+}
+
+/// [`smooth_level0`] for one choice of halves (`BOTH`: both frames, else the current one).
+#[allow(clippy::too_many_arguments)]
+fn smooth_radius<const BOTH: bool>(
+    prev: &[u8],
+    cur: &[u8],
+    w: usize,
+    h: usize,
+    kernel: &Kernel,
+    saturation: Option<u8>,
+    plane: &mut [u32],
+    tmp: &mut [u32],
+    flags: &mut [u8],
 ) {
     match kernel.radius {
-        1 => smooth_r::<1>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
-        2 => smooth_r::<2>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
-        3 => smooth_r::<3>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
-        4 => smooth_r::<4>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
-        5 => smooth_r::<5>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
-        _ => smooth_r::<6>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        1 => smooth_r::<1, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        2 => smooth_r::<2, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        3 => smooth_r::<3, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        4 => smooth_r::<4, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        5 => smooth_r::<5, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        _ => smooth_r::<6, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
     }
+}
+
+/// Which halves of the plane words a pyramid builder computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Halves {
+    /// Both frames.
+    Both,
+    /// The current frame only: the previous frame's halves are already in the plane
+    /// (copied from the pyramid cache) and are left as they are, taint included.
+    CurrentOnly,
 }
 
 /// One image's vertical pass for output columns `lo..hi` of row `y` into `out[..]`
@@ -239,7 +273,7 @@ fn arr_mut<T>(v: &mut [T], s: usize) -> Option<&mut [T; CHUNK]> {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn smooth_r<const R: usize>(
+fn smooth_r<const R: usize, const BOTH: bool>(
     prev: &[u8],
     cur: &[u8],
     w: usize,
@@ -251,6 +285,9 @@ fn smooth_r<const R: usize>(
     flags: &mut [u8],
 ) {
     let r = R;
+    let both = BOTH;
+    // the first frame to compute: 0 (previous) or, its halves being cached, 1 (current)
+    let first = (!BOTH) as usize;
     let mut vt = [0u16; RADIUS_MAX + 1];
     let mut ht = [0u16; RADIUS_MAX + 1];
     for k in 0..=R {
@@ -268,7 +305,7 @@ fn smooth_r<const R: usize>(
         for y in 0..h {
             let a = &prev[y * w..(y + 1) * w];
             let b = &cur[y * w..(y + 1) * w];
-            row_sat[2 * y] = (bytes::max_of(a) >= s) as u8;
+            row_sat[2 * y] = (both && bytes::max_of(a) >= s) as u8;
             row_sat[2 * y + 1] = (bytes::max_of(b) >= s) as u8;
         }
     }
@@ -288,7 +325,9 @@ fn smooth_r<const R: usize>(
             let off = r - (x0 - lo);
             let span = hi - lo;
             // 1. vertical pass
-            vertical::<R>(prev, w, h, y, lo, span, &vt, &mut vp[off..]);
+            if both {
+                vertical::<R>(prev, w, h, y, lo, span, &vt, &mut vp[off..]);
+            }
             vertical::<R>(cur, w, h, y, lo, span, &vt, &mut vc[off..]);
             // replicated border columns
             for i in 0..off {
@@ -300,7 +339,7 @@ fn smooth_r<const R: usize>(
                 vc[i] = vc[off + span - 1];
             }
             // 2. horizontal pass, folded, high halves of u16 products; 3. pack
-            horizontal::<R>(&vp, &vc, n, &ht, &mut out[x0..x1]);
+            horizontal::<R, BOTH>(&vp, &vc, n, &ht, &mut out[x0..x1]);
             x0 = x1;
         }
     }
@@ -310,7 +349,7 @@ fn smooth_r<const R: usize>(
     if let Some(s) = saturation {
         let reach = reach as usize;
         for y in 0..h {
-            for k in 0..2 {
+            for k in first..2 {
                 if row_sat[2 * y + k] == 0 {
                     continue;
                 }
@@ -324,9 +363,10 @@ fn smooth_r<const R: usize>(
     }
 }
 
-/// Horizontal pass over `n` outputs: out[i] = Σ taps · v[i .. i + 2R], packed.
+/// Horizontal pass over `n` outputs: out[i] = Σ taps · v[i .. i + 2R], packed; with
+/// `BOTH` false only the current frame's (high) halves are written.
 #[inline(always)]
-fn horizontal<const R: usize>(
+fn horizontal<const R: usize, const BOTH: bool>(
     vp: &[u16],
     vc: &[u16],
     n: usize,
@@ -337,12 +377,20 @@ fn horizontal<const R: usize>(
     let out = &mut out[..n];
     if n < CHUNK {
         for i in 0..n {
-            let (mut a, mut b) = (mulhi(vp[i + R], ht[0]), mulhi(vc[i + R], ht[0]));
+            let mut b = mulhi(vc[i + R], ht[0]);
             for k in 1..=R {
-                a += mulhi(vp[i + R - k] + vp[i + R + k], ht[k]);
                 b += mulhi(vc[i + R - k] + vc[i + R + k], ht[k]);
             }
-            out[i] = a as u32 | (b as u32) << 16;
+            let low = if BOTH {
+                let mut a = mulhi(vp[i + R], ht[0]);
+                for k in 1..=R {
+                    a += mulhi(vp[i + R - k] + vp[i + R + k], ht[k]);
+                }
+                a as u32
+            } else {
+                out[i] & 0xFFFF
+            };
+            out[i] = low | (b as u32) << 16;
         }
         return;
     }
@@ -355,7 +403,9 @@ fn horizontal<const R: usize>(
             return;
         };
         for i in 0..CHUNK {
-            a[i] = mulhi(p0[i], ht[0]);
+            if BOTH {
+                a[i] = mulhi(p0[i], ht[0]);
+            }
             b[i] = mulhi(c0[i], ht[0]);
         }
         for k in 1..=R {
@@ -369,8 +419,10 @@ fn horizontal<const R: usize>(
             };
             let t = ht[k];
             // folded: ⌊(l + r)·t/256⌋ (l + r ≤ 2·32640 fits u16), one product per pair
-            for i in 0..CHUNK {
-                a[i] = a[i].wrapping_add(mulhi(pl[i] + pr[i], t));
+            if BOTH {
+                for i in 0..CHUNK {
+                    a[i] = a[i].wrapping_add(mulhi(pl[i] + pr[i], t));
+                }
             }
             for i in 0..CHUNK {
                 b[i] = b[i].wrapping_add(mulhi(cl[i] + cr[i], t));
@@ -378,7 +430,8 @@ fn horizontal<const R: usize>(
         }
         let Some(o) = arr_mut(out, s) else { return };
         for i in 0..CHUNK {
-            o[i] = a[i] as u32 | (b[i] as u32) << 16;
+            let low = if BOTH { a[i] as u32 } else { o[i] & 0xFFFF };
+            o[i] = low | (b[i] as u32) << 16;
         }
         c = s + CHUNK;
     }
@@ -479,8 +532,30 @@ pub fn opened_level1(
     saturation: Option<u8>,
     dst: &mut [u32],
     bytes: &mut [u8],
+    specks: Option<(&mut [u32], u8, usize)>,
+    halves: Halves,
+) -> bool {
+    match halves {
+        Halves::Both => opened_from::<0>(prev, cur, w, h, r, saturation, dst, bytes, specks),
+        Halves::CurrentOnly => opened_from::<1>(prev, cur, w, h, r, saturation, dst, bytes, specks),
+    }
+}
+
+/// [`opened_level1`] from frame `FIRST` on (0: both frames; 1: the current one only,
+/// the previous frame's halves being in `dst` and the level-0 plane already).
+#[allow(clippy::too_many_arguments)]
+fn opened_from<const FIRST: usize>(
+    prev: &[u8],
+    cur: &[u8],
+    w: usize,
+    h: usize,
+    r: usize,
+    saturation: Option<u8>,
+    dst: &mut [u32],
+    bytes: &mut [u8],
     mut specks: Option<(&mut [u32], u8, usize)>,
 ) -> bool {
+    let first = FIRST;
     let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
     let ne = 2 * r + 1;
     if w < 2 || h < 2 || bytes.len() < open_bytes(w, r) || dst.len() < dw * dh {
@@ -508,7 +583,7 @@ pub fn opened_level1(
             let need_e = (next_o + r).min(h - 1);
             while next_e <= need_e {
                 // erosion row: vertical then horizontal min
-                for k in 0..2 {
+                for k in first..2 {
                     let src = img(k);
                     let y0 = next_e.saturating_sub(r);
                     let y1 = (next_e + r).min(h - 1);
@@ -520,7 +595,7 @@ pub fn opened_level1(
                 next_e += 1;
             }
             // opened row: vertical then horizontal max over the erosion ring
-            for k in 0..2 {
+            for k in first..2 {
                 let y0 = next_o.saturating_sub(r);
                 let y1 = (next_o + r).min(h - 1);
                 let slot = |yy: usize| (k * ne + yy % ne) * w;
@@ -550,7 +625,7 @@ pub fn opened_level1(
             // level-0 columns x0 .. x1 (even x0); local index = column − (x0 − 2)
             let x1 = (x0 + RBLOCK).min(w);
             let n = x1 - x0;
-            for k in 0..2 {
+            for k in first..2 {
                 let rows = &rows[k];
                 let (v, hs) = if k == 0 {
                     (&mut vp, &mut hp)
@@ -597,13 +672,19 @@ pub fn opened_level1(
                 }
             }
             let o = out.get_mut(x0 / 2..(x0 + n).div_ceil(2)).unwrap_or(&mut []);
-            for ((o, p), c) in o.iter_mut().zip(hp.chunks_exact(2)).zip(hc.chunks_exact(2)) {
-                *o = p[0] as u32 | (c[0] as u32) << 16;
+            if first == 0 {
+                for ((o, p), c) in o.iter_mut().zip(hp.chunks_exact(2)).zip(hc.chunks_exact(2)) {
+                    *o = p[0] as u32 | (c[0] as u32) << 16;
+                }
+            } else {
+                for (o, c) in o.iter_mut().zip(hc.chunks_exact(2)) {
+                    *o = (*o & 0xFFFF) | (c[0] as u32) << 16;
+                }
             }
             x0 = x1;
         }
         if let Some(sat) = saturation {
-            for k in 0..2 {
+            for k in first..2 {
                 // column maxima of the five rows, then the 5-wide window at even columns
                 vertical_pick::<true>(t, 0, 4, |q| rows[k][q]);
                 if bytes::max_of(t) >= sat {
@@ -823,7 +904,18 @@ mod tests {
             let mut plane = TestBuf::new(0u32, w * h);
             let mut tmp = TestBuf::new(0u32, 2 * w);
             let mut flags = TestBuf::new(0u8, 4 * w + 2 * h);
-            smooth_level0(&a, &b, w, h, &k, None, &mut plane, &mut tmp, &mut flags);
+            smooth_level0(
+                &a,
+                &b,
+                w,
+                h,
+                &k,
+                None,
+                &mut plane,
+                &mut tmp,
+                &mut flags,
+                Halves::Both,
+            );
             let (ra, rb) = (naive_smooth(&a, w, h, &k), naive_smooth(&b, w, h, &k));
             for i in 0..w * h {
                 let pa = (plane[i] & VALUE_MASK) as f64 / 128.0;
@@ -894,6 +986,7 @@ mod tests {
             &mut plane,
             &mut tmp,
             &mut flags,
+            Halves::Both,
         );
         for y in 0..h {
             for x in 0..w {
@@ -936,6 +1029,7 @@ mod tests {
                 &mut plane,
                 &mut tmp,
                 &mut flags,
+                Halves::Both,
             );
             for y in 0..h {
                 for x in 0..w {
@@ -998,7 +1092,8 @@ mod tests {
             None,
             &mut l1,
             &mut bytes,
-            Some((&mut plane0, 20, 3))
+            Some((&mut plane0, 20, 3)),
+            Halves::Both,
         ));
         // level 1 no longer sees the flake
         for (i, &p) in l1.iter().enumerate() {
