@@ -151,36 +151,14 @@ pub fn smooth_level0(
     flags: &mut [u8],
     halves: Halves,
 ) {
-    match halves {
-        Halves::Both => {
-            smooth_radius::<true>(prev, cur, w, h, kernel, saturation, plane, tmp, flags)
-        }
-        Halves::CurrentOnly => {
-            smooth_radius::<false>(prev, cur, w, h, kernel, saturation, plane, tmp, flags)
-        }
-    }
-}
-
-/// [`smooth_level0`] for one choice of halves (`BOTH`: both frames, else the current one).
-#[allow(clippy::too_many_arguments)]
-fn smooth_radius<const BOTH: bool>(
-    prev: &[u8],
-    cur: &[u8],
-    w: usize,
-    h: usize,
-    kernel: &Kernel,
-    saturation: Option<u8>,
-    plane: &mut [u32],
-    tmp: &mut [u32],
-    flags: &mut [u8],
-) {
+    let b = halves == Halves::Both;
     match kernel.radius {
-        1 => smooth_r::<1, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
-        2 => smooth_r::<2, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
-        3 => smooth_r::<3, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
-        4 => smooth_r::<4, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
-        5 => smooth_r::<5, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
-        _ => smooth_r::<6, BOTH>(prev, cur, w, h, kernel, saturation, plane, tmp, flags),
+        1 => smooth_r::<1>(prev, cur, w, h, kernel, saturation, plane, tmp, flags, b),
+        2 => smooth_r::<2>(prev, cur, w, h, kernel, saturation, plane, tmp, flags, b),
+        3 => smooth_r::<3>(prev, cur, w, h, kernel, saturation, plane, tmp, flags, b),
+        4 => smooth_r::<4>(prev, cur, w, h, kernel, saturation, plane, tmp, flags, b),
+        5 => smooth_r::<5>(prev, cur, w, h, kernel, saturation, plane, tmp, flags, b),
+        _ => smooth_r::<6>(prev, cur, w, h, kernel, saturation, plane, tmp, flags, b),
     }
 }
 
@@ -273,7 +251,7 @@ fn arr_mut<T>(v: &mut [T], s: usize) -> Option<&mut [T; CHUNK]> {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn smooth_r<const R: usize, const BOTH: bool>(
+fn smooth_r<const R: usize>(
     prev: &[u8],
     cur: &[u8],
     w: usize,
@@ -283,11 +261,11 @@ fn smooth_r<const R: usize, const BOTH: bool>(
     plane: &mut [u32],
     tmp: &mut [u32],
     flags: &mut [u8],
+    both: bool,
 ) {
     let r = R;
-    let both = BOTH;
     // the first frame to compute: 0 (previous) or, its halves being cached, 1 (current)
-    let first = (!BOTH) as usize;
+    let first = (!both) as usize;
     let mut vt = [0u16; RADIUS_MAX + 1];
     let mut ht = [0u16; RADIUS_MAX + 1];
     for k in 0..=R {
@@ -339,7 +317,11 @@ fn smooth_r<const R: usize, const BOTH: bool>(
                 vc[i] = vc[off + span - 1];
             }
             // 2. horizontal pass, folded, high halves of u16 products; 3. pack
-            horizontal::<R, BOTH>(&vp, &vc, n, &ht, &mut out[x0..x1]);
+            if both {
+                horizontal::<R, true>(&vp, &vc, n, &ht, &mut out[x0..x1]);
+            } else {
+                horizontal::<R, false>(&vp, &vc, n, &ht, &mut out[x0..x1]);
+            }
             x0 = x1;
         }
     }
