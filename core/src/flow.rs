@@ -599,14 +599,19 @@ impl FlowReport {
 }
 
 /// `u16` values of the pyramid cache ([`Flow::estimate_cached`]) for a `w`×`h` frame:
-/// the current frame's level-0 and level-1 halves (taint bits included) and the frame
-/// itself, two bytes per value, to recognise it when it comes back as the previous one.
+/// a key (the frame size and the settings the halves depend on), the current frame's
+/// level-0 and level-1 halves (taint bits included), and the frame itself, two bytes per
+/// value, to recognise it when it comes back as the previous one.
 pub const fn cache_len(w: usize, h: usize) -> usize {
-    w * h + w.div_ceil(2) * h.div_ceil(2) + (w * h).div_ceil(2)
+    KEY_LEN + w * h + w.div_ceil(2) * h.div_ceil(2) + (w * h).div_ceil(2)
 }
 
+/// `u16` values of the cache's key.
+const KEY_LEN: usize = 8;
+
 /// What the pyramid cache holds: the frame size and every setting its halves depend on.
-/// The frame's bytes are in the cache itself.
+/// It is stored in the cache itself, beside the frame's bytes, so the cache describes
+/// its own content whoever wrote it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct CacheKey {
     w: u32,
@@ -620,6 +625,24 @@ struct CacheKey {
     despeckle: u8,
     /// Speck marks on level 0 (0: none).
     speck_level: u8,
+}
+
+impl CacheKey {
+    /// The key as stored. An all-zero cache reads as a 0x0 frame, which no call has.
+    fn encode(&self) -> [u16; KEY_LEN] {
+        let lo = |v: u32| v as u16;
+        let hi = |v: u32| (v >> 16) as u16;
+        [
+            lo(self.w),
+            hi(self.w),
+            lo(self.h),
+            hi(self.h),
+            lo(self.sigma),
+            hi(self.sigma),
+            self.saturation.map_or(0x100, u16::from),
+            self.level0 as u16 | (self.despeckle as u16) << 1 | (self.speck_level as u16) << 8,
+        ]
+    }
 }
 
 /// `u32` scratch words the estimator needs for a `w`×`h` frame: the five pyramid
@@ -674,8 +697,6 @@ pub struct Flow {
     /// A caller's guess for the next frame's motion (previous → current).
     prior: Option<Affine>,
     report: FlowReport,
-    /// What the caller's pyramid cache holds (`None`: nothing usable).
-    cached: Option<CacheKey>,
 }
 
 impl Default for Flow {
@@ -750,7 +771,6 @@ impl Flow {
             size: (0, 0),
             prior: None,
             report: FlowReport::EMPTY,
-            cached: None,
         }
     }
 
@@ -878,27 +898,17 @@ impl Flow {
                 .then(|| self.last_good.inverse())
                 .flatten(),
         };
-        // the cache is trusted only by what this call writes into it
-        let cached = self.cached.take();
         let result = if params.enabled {
-            let cache = cache.map(|c| Cache {
-                data: c,
-                key: cached,
-                wrote: None,
-            });
-            let mut cache = cache;
-            let r = estimate_with(
+            estimate_with(
                 prev,
                 cur,
                 &Config::of(params),
                 warm,
                 words,
                 bytes,
-                cache.as_mut(),
+                cache,
                 &mut probe,
-            );
-            self.cached = cache.and_then(|c| c.wrote);
-            r
+            )
         } else {
             Err((NoMotion::Unavailable, FlowReport::EMPTY))
         };
@@ -957,15 +967,6 @@ pub fn one_step(
 }
 
 type Outcome = Result<(Affine, FlowReport), (NoMotion, FlowReport)>;
-
-/// The caller's pyramid cache during one estimate.
-struct Cache<'a> {
-    data: &'a mut [u16],
-    /// What it held before the call.
-    key: Option<CacheKey>,
-    /// What it holds now (`None`: nothing usable).
-    wrote: Option<CacheKey>,
-}
 
 /// Bytes `a` packed two per value (little-endian), equal to `packed`.
 fn same_frame(a: &[u8], packed: &[u16]) -> bool {
@@ -1134,7 +1135,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
     warm: Option<Affine>,
     words: &mut [u32],
     bytes: &mut [u8],
-    cache: Option<&mut Cache<'_>>,
+    cache: Option<&mut [u16]>,
     probe: &mut F,
 ) -> Outcome {
     let mut report = FlowReport::EMPTY;
@@ -1178,13 +1179,14 @@ fn estimate_with<F: FnMut(FlowPhase)>(
         },
     };
     let n1 = layout.dims[1].0 * layout.dims[1].1;
-    // the cache: level 0's halves, level 1's, the frame (two bytes per value)
-    let cache = cache.filter(|c| c.data.len() >= cache_len(w, h));
-    let hit = cache
-        .as_ref()
-        .is_some_and(|c| c.key == Some(key) && same_frame(prev.data(), &c.data[w * h + n1..]));
+    // the cache: its key, level 0's halves, level 1's, the frame (two bytes per value)
+    let cache = cache.and_then(|c| c.get_mut(..cache_len(w, h)));
+    let hit = cache.as_deref().is_some_and(|c| {
+        let (stored, c) = c.split_at(KEY_LEN);
+        stored == key.encode() && same_frame(prev.data(), &c[w * h + n1..])
+    });
     let halves = if hit {
-        let c = cache.as_ref().map(|c| &*c.data).unwrap_or(&[]);
+        let c = cache.as_deref().map_or(&[][..], |c| &c[KEY_LEN..]);
         let (c0, c1) = c.split_at(w * h);
         if level0 {
             for (p, &v) in planes[..w * h].iter_mut().zip(c0) {
@@ -1249,9 +1251,12 @@ fn estimate_with<F: FnMut(FlowPhase)>(
             probe(FlowPhase::Level1Built);
         }
     }
-    // keep the current frame's halves for the next call
+    // keep the current frame's halves for the next call, with the key that says what
+    // they are
     if let Some(c) = cache {
-        let (c0, rest) = c.data.split_at_mut(w * h);
+        let (stored, c) = c.split_at_mut(KEY_LEN);
+        stored.copy_from_slice(&key.encode());
+        let (c0, rest) = c.split_at_mut(w * h);
         let (c1, cf) = rest.split_at_mut(n1);
         if level0 {
             for (v, &p) in c0.iter_mut().zip(&planes[..w * h]) {
@@ -1265,7 +1270,6 @@ fn estimate_with<F: FnMut(FlowPhase)>(
             }
         }
         pack_frame(cur.data(), cf);
-        c.wrote = Some(key);
     }
     probe(FlowPhase::Pyramid);
     // without a saturation level or speck marks no pixel is tainted
@@ -1884,25 +1888,69 @@ mod tests {
             &mut cache,
         );
         assert!(!cached_flow.report().cached_previous);
-        // and a failed call leaves nothing to trust
+        // a failed call writes nothing, so the cache still holds frame 0 (the last
+        // current frame), and says so
         let mut tiny = TestBuf::new(0u32, 10);
-        cached_flow.estimate_cached(
-            v(&frames[0]),
+        let failed = cached_flow.estimate_cached(
             v(&frames[1]),
+            v(&frames[2]),
             &p,
             &mut tiny,
             &mut bytes2,
             &mut cache,
         );
-        cached_flow.estimate_cached(
-            v(&frames[1]),
-            v(&frames[2]),
-            &p,
+        assert_eq!(failed.reason, NoMotion::BadInput);
+        let cold = FlowParams {
+            warm_start: false,
+            ..p
+        };
+        let m1 = cached_flow.estimate_cached(
+            v(&frames[0]),
+            v(&frames[3]),
+            &cold,
             &mut words2,
             &mut bytes2,
             &mut cache,
         );
-        assert!(!cached_flow.report().cached_previous);
+        assert!(cached_flow.report().cached_previous);
+        let (m0, r0) = estimate(&frames[0], &frames[3], &cold);
+        assert_eq!(
+            outcome_bits(&m0, &r0),
+            outcome_bits(&m1, cached_flow.report())
+        );
+        assert!(m1.valid);
+    }
+
+    #[test]
+    fn a_cache_shared_by_two_estimators_with_other_settings_describes_itself() {
+        // one buffer, two estimators with different pyramid settings, the same frames:
+        // each must see that the other's halves are not its own
+        let frames: [TestBuf<u8>; 6] = core::array::from_fn(stream_frame);
+        let p = FlowParams::DEFAULT;
+        let q = FlowParams { despeckle: 1, ..p };
+        let (mut words, mut bytes) = scratch();
+        let mut cache = TestBuf::new(0u16, cache_len(W, H));
+        let (mut a, mut b) = (Flow::new(), Flow::new());
+        let (mut pa, mut pb) = (Flow::new(), Flow::new());
+        for k in 0..5 {
+            let (x, y) = (v(&frames[k]), v(&frames[k + 1]));
+            let ma = a.estimate_cached(x, y, &p, &mut words, &mut bytes, &mut cache);
+            let hit_a = a.report().cached_previous;
+            let mb = b.estimate_cached(x, y, &q, &mut words, &mut bytes, &mut cache);
+            let hit_b = b.report().cached_previous;
+            assert_eq!(
+                ma,
+                pa.estimate(x, y, &p, &mut words, &mut bytes),
+                "frame {k}"
+            );
+            assert_eq!(
+                mb,
+                pb.estimate(x, y, &q, &mut words, &mut bytes),
+                "frame {k}"
+            );
+            // a finds b's halves of frame k (other settings); b finds a's of frame k + 1
+            assert!(!hit_a && !hit_b, "frame {k}");
+        }
     }
 
     #[test]

@@ -4,9 +4,9 @@
 //!
 //! `full_cached` is the full estimate as a stream runs it (`Flow::estimate_cached`, what
 //! the `Sd` pipeline calls): the previous frame's pyramid halves come from the cache the
-//! call before filled. Each sample starts from a copy of a state primed with the first
-//! frame as the current one (the copy is set-up, not timed), so it is the same a → b
-//! problem as `full`, with a fresh estimator (no warm start) in both.
+//! call before filled. Each sample starts from a fresh estimator and a copy of a cache
+//! primed with the first frame as the current one (the copy is set-up, not timed), so
+//! it is the same a → b problem as `full`, with no warm start in either.
 //!
 //! `cargo bench -p snowline --bench flow` (frames from `fixtures/flow/`).
 //!
@@ -188,20 +188,14 @@ fn run<M: Measurement>(g: &mut BenchmarkGroup<'_, M>) {
                 black_box(f.estimate(va, vb, &FlowParams::DEFAULT, &mut words, &mut bytes))
             })
         });
-        // primed: the last call's current frame is `a`; the timed call does not warm
-        // start (a fresh estimator in `full` has no motion to start from either)
-        let cold = FlowParams {
-            warm_start: false,
-            ..FlowParams::DEFAULT
-        };
-        let mut primed = (Flow::new(), vec![0u16; cache_len(W, H)]);
-        primed
-            .0
-            .estimate_cached(vb, va, &cold, &mut words, &mut bytes, &mut primed.1);
+        // primed: the cache holds `a` as the last current frame
+        let mut primed = vec![0u16; cache_len(W, H)];
+        let d = FlowParams::DEFAULT;
+        Flow::new().estimate_cached(vb, va, &d, &mut words, &mut bytes, &mut primed);
         {
-            let (mut f, mut cache) = primed.clone();
-            let m = f.estimate_cached(va, vb, &cold, &mut words, &mut bytes, &mut cache);
-            let fresh = Flow::new().estimate(va, vb, &FlowParams::DEFAULT, &mut words, &mut bytes);
+            let (mut f, mut cache) = (Flow::new(), primed.clone());
+            let m = f.estimate_cached(va, vb, &d, &mut words, &mut bytes, &mut cache);
+            let fresh = Flow::new().estimate(va, vb, &d, &mut words, &mut bytes);
             assert!(
                 f.report().cached_previous && m == fresh,
                 "{name}: not the same estimate"
@@ -209,9 +203,9 @@ fn run<M: Measurement>(g: &mut BenchmarkGroup<'_, M>) {
         }
         g.bench_function(format!("full_cached/{name}"), |bn| {
             bn.iter_batched_ref(
-                || primed.clone(),
+                || (Flow::new(), primed.clone()),
                 |(f, cache)| {
-                    black_box(f.estimate_cached(va, vb, &cold, &mut words, &mut bytes, cache))
+                    black_box(f.estimate_cached(va, vb, &d, &mut words, &mut bytes, cache))
                 },
                 BatchSize::SmallInput,
             )
