@@ -600,10 +600,10 @@ impl FlowReport {
 
 /// `u16` values of the pyramid cache ([`Flow::estimate_cached`]) for a `w`×`h` frame:
 /// a key (the frame size and the settings the halves depend on), the current frame's
-/// level-0 and level-1 halves (taint bits included), and the frame itself, two bytes per
-/// value, to recognise it when it comes back as the previous one.
+/// halves of every pyramid level (taint bits included), and the frame itself, two bytes
+/// per value, to recognise it when it comes back as the previous one.
 pub const fn cache_len(w: usize, h: usize) -> usize {
-    KEY_LEN + w * h + w.div_ceil(2) * h.div_ceil(2) + (w * h).div_ceil(2)
+    KEY_LEN + pyramid::Layout::new(w, h).ring + (w * h).div_ceil(2)
 }
 
 /// `u16` values of the cache's key.
@@ -625,6 +625,8 @@ struct CacheKey {
     despeckle: u8,
     /// Speck marks on level 0 (0: none).
     speck_level: u8,
+    /// Levels built (1..=LEVELS_MAX).
+    levels: u8,
 }
 
 impl CacheKey {
@@ -640,7 +642,10 @@ impl CacheKey {
             lo(self.sigma),
             hi(self.sigma),
             self.saturation.map_or(0x100, u16::from),
-            self.level0 as u16 | (self.despeckle as u16) << 1 | (self.speck_level as u16) << 8,
+            self.level0 as u16
+                | (self.despeckle as u16) << 1
+                | (self.levels as u16) << 4
+                | (self.speck_level as u16) << 8,
         ]
     }
 }
@@ -844,11 +849,13 @@ impl Flow {
     /// when the next call's `prev` is that frame, byte for byte, with the same settings,
     /// its halves are taken from there instead of built again. The result is the same
     /// bits as [`Flow::estimate`]'s (`FlowReport::cached_previous` says which way it
-    /// went); the previous frame's half of the level-0 smoothing and of the despeckled
-    /// level 1 is about a fifth of an estimate.
+    /// went); the previous frame's half of the pyramid is about a fifth of an estimate's
+    /// instructions.
     ///
-    /// The check is exact: the cache holds a copy of the frame and compares it with
-    /// `prev`, so a caller that passes any other frame only loses the saving.
+    /// The check is exact: the cache holds a copy of the frame and a key of the settings
+    /// it was built with, and compares them with `prev` and this call's settings, so a
+    /// caller that passes any other frame, or shares the buffer between estimators, only
+    /// loses the saving. Nothing but this function should write the buffer.
     pub fn estimate_cached(
         &mut self,
         prev: ImageView<'_, u8>,
@@ -1164,8 +1171,9 @@ fn estimate_with<F: FnMut(FlowPhase)>(
         levels > 1 && cfg.despeckle > 0 && bytes.len() >= pyramid::open_bytes(w, cfg.despeckle);
     let level0 = finest == 0 || !despeckle;
     // sizes fit u32 (a pyramid this large would not fit any scratch); the radius is at
-    // most DESPECKLE_MAX
+    // most DESPECKLE_MAX (3 bits), the levels at most LEVELS_MAX (4 bits)
     let key = CacheKey {
+        levels: levels as u8,
         w: w as u32,
         h: h as u32,
         sigma: cfg.sigma.to_bits(),
@@ -1178,24 +1186,20 @@ fn estimate_with<F: FnMut(FlowPhase)>(
             0
         },
     };
-    let n1 = layout.dims[1].0 * layout.dims[1].1;
-    // the cache: its key, level 0's halves, level 1's, the frame (two bytes per value)
+    // the plane words each frame's pyramid occupies: level 0 when it is built, and the
+    // levels above it, which lie one after another
+    let upper = layout.offset[1]..layout.offset.get(levels).copied().unwrap_or(layout.ring);
+    let built = [(0..if level0 { w * h } else { 0 }), upper];
+    // the cache: its key, every level's halves (as in the planes), the frame
     let cache = cache.and_then(|c| c.get_mut(..cache_len(w, h)));
     let hit = cache.as_deref().is_some_and(|c| {
         let (stored, c) = c.split_at(KEY_LEN);
-        stored == key.encode() && same_frame(prev.data(), &c[w * h + n1..])
+        stored == key.encode() && same_frame(prev.data(), &c[layout.ring..])
     });
     let halves = if hit {
         let c = cache.as_deref().map_or(&[][..], |c| &c[KEY_LEN..]);
-        let (c0, c1) = c.split_at(w * h);
-        if level0 {
-            for (p, &v) in planes[..w * h].iter_mut().zip(c0) {
-                *p = v as u32;
-            }
-        }
-        if despeckle {
-            let o1 = layout.offset[1];
-            for (p, &v) in planes[o1..o1 + n1].iter_mut().zip(&c1[..n1]) {
+        for r in built.clone() {
+            for (p, &v) in planes[r.clone()].iter_mut().zip(&c[r]) {
                 *p = v as u32;
             }
         }
@@ -1245,7 +1249,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
             );
         } else {
             let src = &lo[layout.offset[k - 1]..layout.offset[k - 1] + sw * sh];
-            pyramid::reduce(src, sw, sh, dst, ring);
+            pyramid::reduce_halves(src, sw, sh, dst, ring, halves);
         }
         if k == 1 {
             probe(FlowPhase::Level1Built);
@@ -1256,16 +1260,9 @@ fn estimate_with<F: FnMut(FlowPhase)>(
     if let Some(c) = cache {
         let (stored, c) = c.split_at_mut(KEY_LEN);
         stored.copy_from_slice(&key.encode());
-        let (c0, rest) = c.split_at_mut(w * h);
-        let (c1, cf) = rest.split_at_mut(n1);
-        if level0 {
-            for (v, &p) in c0.iter_mut().zip(&planes[..w * h]) {
-                *v = (p >> 16) as u16;
-            }
-        }
-        if despeckle {
-            let o1 = layout.offset[1];
-            for (v, &p) in c1.iter_mut().zip(&planes[o1..o1 + n1]) {
+        let (halves, cf) = c.split_at_mut(layout.ring);
+        for r in built {
+            for (v, &p) in halves[r.clone()].iter_mut().zip(&planes[r]) {
                 *v = (p >> 16) as u16;
             }
         }

@@ -285,7 +285,7 @@ pub enum Stage {
 /// up to `T`, `SCR` scratch words and `FC` values of the motion estimator's pyramid
 /// cache (0: none; else at least [`flow::cache_len`]`(W, H)`). The cache changes no
 /// output: it keeps each frame's pyramid halves for the next frame's estimate, a fifth
-/// of the motion stage, for about 3.5 bytes per pixel.
+/// of the motion stage, for about 3.7 bytes per pixel.
 pub struct Pipeline<
     const W: usize,
     const H: usize,

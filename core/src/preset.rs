@@ -31,7 +31,7 @@ pub type Sd =
     Pipeline<384, 288, { 384 * 288 }, 9, { scratch_words(384, 288) }, { cache_len(384, 288) }>;
 
 /// The thesis's 340x185 frames, `T_MAX` = 5: the preset the 1 MiB goal is about. It has
-/// no pyramid cache (the cache's 3.5 bytes per pixel do not fit beside the state).
+/// no pyramid cache (the cache's 3.7 bytes per pixel do not fit beside the state).
 pub type Compact = Pipeline<340, 185, { 340 * 185 }, 5, { scratch_words(340, 185) }, 0>;
 
 /// A tiny shape for unit tests and fuzzing: 64x48, `T_MAX` = 3, with the cache.

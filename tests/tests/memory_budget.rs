@@ -168,9 +168,12 @@ fn big_buffers_follow_their_formulas() {
             "{} scratch",
             p.name
         );
-        // the pyramid cache: its key, level-0 and level-1 halves and the frame, two bytes a
+        // the pyramid cache: its key, the five levels' halves and the frame, two bytes a
         // value; the host preset has it, the 1 MiB one does not
-        let cache = 2 * (8 + pix + p.w.div_ceil(2) * p.h.div_ceil(2) + pix.div_ceil(2));
+        let levels: usize = (0..5)
+            .map(|k| p.w.div_ceil(1 << k) * p.h.div_ceil(1 << k))
+            .sum();
+        let cache = 2 * (8 + levels + pix.div_ceil(2));
         assert_eq!(2 * snowline_core::flow::cache_len(p.w, p.h), cache);
         let want = if p.name == "Compact" { 0 } else { cache };
         assert_eq!(b.flow_cache, want, "{} flow_cache", p.name);

@@ -425,7 +425,30 @@ fn horizontal<const R: usize, const BOTH: bool>(
 /// The vertical pass runs over whole rows (five row slices, vectorisable); the horizontal
 /// pass is computed at every column of the row and the even ones kept, which costs twice
 /// the arithmetic but stays contiguous.
-pub fn reduce(src: &[u32], sw: usize, sh: usize, dst: &mut [u32], tmp: &mut [u32]) {
+///
+/// With [`Halves::CurrentOnly`] the previous frame's halves of `dst` are left as they are
+/// (copied from the pyramid cache).
+pub fn reduce_halves(
+    src: &[u32],
+    sw: usize,
+    sh: usize,
+    dst: &mut [u32],
+    tmp: &mut [u32],
+    halves: Halves,
+) {
+    match halves {
+        Halves::Both => reduce_with::<true>(src, sw, sh, dst, tmp),
+        Halves::CurrentOnly => reduce_with::<false>(src, sw, sh, dst, tmp),
+    }
+}
+
+fn reduce_with<const BOTH: bool>(
+    src: &[u32],
+    sw: usize,
+    sh: usize,
+    dst: &mut [u32],
+    tmp: &mut [u32],
+) {
     let dw = sw.div_ceil(2);
     let dh = sh.div_ceil(2);
     if sw == 0 || sh == 0 || tmp.len() < 2 * (sw + 4) || src.len() < sw * sh || dst.len() < dw * dh
@@ -451,8 +474,10 @@ pub fn reduce(src: &[u32], sw: usize, sh: usize, dst: &mut [u32], tmp: &mut [u32
             let (a, b, m, d, e) = (r0[x], r1[x], r2[x], r3[x], r4[x]);
             // values ≤ 16·32767 < 2^20; the taint rides in bit 31
             let t = (a | b | m | d | e) & (TAINT | TAINT << 16);
-            *p = (half(a, 0) + 4 * half(b, 0) + 6 * half(m, 0) + 4 * half(d, 0) + half(e, 0))
-                | (t & TAINT) << 16;
+            if BOTH {
+                *p = (half(a, 0) + 4 * half(b, 0) + 6 * half(m, 0) + 4 * half(d, 0) + half(e, 0))
+                    | (t & TAINT) << 16;
+            }
             *c = (half(a, 16) + 4 * half(b, 16) + 6 * half(m, 16) + 4 * half(d, 16) + half(e, 16))
                 | (t >> 16 & TAINT) << 16;
         }
@@ -476,7 +501,8 @@ pub fn reduce(src: &[u32], sw: usize, sh: usize, dst: &mut [u32], tmp: &mut [u32
                 let t = (v[x] | v[x + 1] | v[x + 2] | v[x + 3] | v[x + 4]) >> 31;
                 ((s + 128) >> 8) | t << 15
             };
-            *o = tap(vp) | tap(vc) << 16;
+            let low = if BOTH { tap(vp) } else { *o & 0xFFFF };
+            *o = low | tap(vc) << 16;
         }
     }
 }
@@ -494,7 +520,7 @@ pub const fn open_bytes(w: usize, r: usize) -> usize {
 /// opening (erosion then dilation over a (2r+1)² square) removes bright structures
 /// narrower than 2r+1 pixels, i.e. marine snow, while edges of larger structures stay
 /// where they are; the opened frames are then filtered with the binomial [1 4 6 4 1]/16
-/// both ways and sampled at even pixels, like [`reduce`]. Taint: an opened pixel at or
+/// both ways and sampled at even pixels, like [`reduce_halves`]. Taint: an opened pixel at or
 /// above `saturation` anywhere in the 5×5 support (a saturated region too large to be
 /// snow).
 ///
@@ -1037,7 +1063,7 @@ mod tests {
         let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
         let mut dst = TestBuf::new(0u32, dw * dh);
         let mut tmp = TestBuf::new(0u32, 2 * (w + 4));
-        reduce(&src, w, h, &mut dst, &mut tmp);
+        reduce_halves(&src, w, h, &mut dst, &mut tmp, Halves::Both);
         for j in 0..dh {
             for i in 0..dw {
                 let d = dst[j * dw + i];
