@@ -588,6 +588,12 @@ impl<
         &self.output
     }
 
+    /// Details of the last motion estimate (its conditioning, residual, whether it was
+    /// warm-started and whether the previous frame's pyramid came from the cache).
+    pub fn flow_report(&self) -> &crate::flow::FlowReport {
+        self.flow.report()
+    }
+
     /// Counters summed over every frame since creation or [`reset`](Self::reset).
     pub fn totals(&self) -> &Counters {
         &self.totals
@@ -670,7 +676,7 @@ mod tests {
             valid >= 30 && tracked >= 20,
             "{valid} motions, {tracked} frames tracked"
         );
-        assert!(a.flow.report().cached_previous && !b.flow.report().cached_previous);
+        assert!(a.flow_report().cached_previous && !b.flow_report().cached_previous);
     }
 
     #[test]

@@ -235,6 +235,8 @@ pub fn main(args: BenchArgs) -> CliResult {
     let mut times: [Vec<f64>; 5] = Default::default();
     let mut tracks = 0usize;
     let mut dets = 0usize;
+    // timed estimates, and those that took the previous frame's pyramid from the cache
+    let (mut estimates, mut cached) = (0usize, 0usize);
     let ref_before = reference_ms();
     let mut clocks = None;
     for k in 0..args.frames + warm {
@@ -258,6 +260,10 @@ pub fn main(args: BenchArgs) -> CliResult {
         dets += out.detections.len();
         if k < warm {
             continue;
+        }
+        if out.motion.reason != snowline_core::flow::NoMotion::NoPrevious {
+            estimates += 1;
+            cached += p.flow_report().cached_previous as usize;
         }
         let mut prev = t0;
         for i in 0..4 {
@@ -333,6 +339,12 @@ pub fn main(args: BenchArgs) -> CliResult {
             "the wall clock is inflated by other work; compare ratios within one command"
         }
     ))?;
+    say(format!(
+        "  motion: {cached} of {estimates} timed estimates took the previous frame's pyramid \
+         from the cache\n"
+    ))?;
+    json.insert("flow_cache_hits".into(), cached.into());
+    json.insert("flow_estimates".into(), estimates.into());
     say(format!(
         "  reference: a fixed integer loop took {reference:.2} ms (the same work in every run: \
          when it is slower, the core ran slower, and every figure above with it)\n"
