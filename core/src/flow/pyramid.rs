@@ -186,6 +186,96 @@ fn vertical<const R: usize>(
     vt: &[u16; RADIUS_MAX + 1],
     out: &mut [u16],
 ) {
+    // the Cortex-M7 has no vector unit: two pixels per 32-bit word instead
+    #[cfg(target_arch = "arm")]
+    {
+        vertical_pairs::<R>(img, w, h, y, lo, span, vt, out);
+    }
+    #[cfg(not(target_arch = "arm"))]
+    vertical_lanes::<R>(img, w, h, y, lo, span, vt, out);
+}
+
+/// [`vertical`] in two u16 lanes of a u32 (pixels x and x + 2, then x + 1 and x + 3, from
+/// one 4-byte load), for scalar cores. Exact: the taps sum to 256, so every lane's
+/// partial sum is at most 255 · 256 = 65,280 and no product or sum carries into the
+/// other lane; the halving with rounding adds 1 per lane and masks the bit the shift
+/// moves across. The same values as [`vertical_lanes`] (tested).
+#[cfg_attr(not(any(target_arch = "arm", test)), allow(dead_code))]
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn vertical_pairs<const R: usize>(
+    img: &[u8],
+    w: usize,
+    h: usize,
+    y: usize,
+    lo: usize,
+    span: usize,
+    vt: &[u16; RADIUS_MAX + 1],
+    out: &mut [u16],
+) {
+    let row = |k: isize| {
+        let yy = clamp_index(y as isize + k, h);
+        &img[yy * w + lo..yy * w + lo + span]
+    };
+    let centre = row(0);
+    let mut ups: [&[u8]; RADIUS_MAX + 1] = [centre; RADIUS_MAX + 1];
+    let mut dns: [&[u8]; RADIUS_MAX + 1] = [centre; RADIUS_MAX + 1];
+    for k in 1..=R {
+        ups[k] = row(-(k as isize));
+        dns[k] = row(k as isize);
+    }
+    let out = &mut out[..span];
+    let quads = span / 4;
+    let word = |r: &[u8], c: usize| -> u32 {
+        match r.get(c..c + 4) {
+            Some(&[a, b, c, d]) => u32::from_le_bytes([a, b, c, d]),
+            _ => 0,
+        }
+    };
+    const LANES: u32 = 0x00FF_00FF;
+    for q in 0..quads {
+        let c = 4 * q;
+        let v = word(centre, c);
+        let t0 = vt[0] as u32;
+        let (mut even, mut odd) = (t0 * (v & LANES), t0 * ((v >> 8) & LANES));
+        for k in 1..=R {
+            let (u, d) = (word(ups[k], c), word(dns[k], c));
+            let t = vt[k] as u32;
+            even += t * ((u & LANES) + (d & LANES));
+            odd += t * (((u >> 8) & LANES) + ((d >> 8) & LANES));
+        }
+        let half = |a: u32| ((a + 0x0001_0001) >> 1) & 0x7FFF_7FFF;
+        let (e, o) = (half(even), half(odd));
+        if let Some(dst) = out.get_mut(c..c + 4) {
+            dst[0] = e as u16;
+            dst[1] = o as u16;
+            dst[2] = (e >> 16) as u16;
+            dst[3] = (o >> 16) as u16;
+        }
+    }
+    for i in 4 * quads..span {
+        let mut a = vt[0] * centre[i] as u16;
+        for k in 1..=R {
+            a += vt[k] * (ups[k][i] as u16 + dns[k][i] as u16);
+        }
+        out[i] = (a + 1) >> 1;
+    }
+}
+
+/// [`vertical`] in [`CHUNK`]-wide arrays, which vectorise.
+#[cfg_attr(target_arch = "arm", allow(dead_code))]
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn vertical_lanes<const R: usize>(
+    img: &[u8],
+    w: usize,
+    h: usize,
+    y: usize,
+    lo: usize,
+    span: usize,
+    vt: &[u16; RADIUS_MAX + 1],
+    out: &mut [u16],
+) {
     let row = |k: isize| {
         let yy = clamp_index(y as isize + k, h);
         &img[yy * w + lo..yy * w + lo + span]
@@ -900,6 +990,54 @@ mod tests {
             *v = (s >> 24) as u8;
         }
         out
+    }
+
+    #[test]
+    fn vertical_pass_in_word_pairs_equals_the_lane_pass() {
+        fn both<const R: usize>(img: &[u8], w: usize, h: usize, vt: &[u16; RADIUS_MAX + 1]) {
+            for y in 0..h {
+                for (lo, span) in [(0, w), (1, w - 1), (3, w - 5), (2, 3), (0, 17)] {
+                    let (mut a, mut b) = ([0u16; 64], [0u16; 64]);
+                    vertical_lanes::<R>(img, w, h, y, lo, span, vt, &mut a);
+                    vertical_pairs::<R>(img, w, h, y, lo, span, vt, &mut b);
+                    assert_eq!(a[..span], b[..span], "R {R} y {y} lo {lo} span {span}");
+                }
+            }
+        }
+        let (w, h) = (37, 15);
+        let mut img = noise(w * h, 3);
+        // saturated rows and columns: the largest lane sums
+        for x in 0..w {
+            img[6 * w + x] = 255;
+            img[7 * w + x] = 255;
+        }
+        for y in 0..h {
+            img[y * w + 10] = 255;
+            img[y * w + 11] = 0;
+        }
+        for sigma in [0.5, 0.8, 1.2, 1.7, 2.4, 3.0] {
+            let k = Kernel::gaussian(sigma);
+            let mut vt = [0u16; RADIUS_MAX + 1];
+            for (d, t) in vt.iter_mut().enumerate().take(k.radius + 1) {
+                *t = k.taps[k.radius + d] as u16;
+            }
+            match k.radius {
+                1 => both::<1>(&img, w, h, &vt),
+                2 => both::<2>(&img, w, h, &vt),
+                3 => both::<3>(&img, w, h, &vt),
+                4 => both::<4>(&img, w, h, &vt),
+                5 => both::<5>(&img, w, h, &vt),
+                _ => both::<6>(&img, w, h, &vt),
+            }
+        }
+        // an all-255 frame: every lane at its bound, 255 · 256
+        let full = TestBuf::new(255u8, w * h);
+        let k = Kernel::gaussian(1.2);
+        let mut vt = [0u16; RADIUS_MAX + 1];
+        for (d, t) in vt.iter_mut().enumerate().take(k.radius + 1) {
+            *t = k.taps[k.radius + d] as u16;
+        }
+        both::<3>(&full, w, h, &vt);
     }
 
     #[test]
