@@ -612,7 +612,7 @@ const KEY_LEN: usize = 8;
 /// What the pyramid cache holds: the frame size and every setting its halves depend on.
 /// It is stored in the cache itself, beside the frame's bytes, so the cache describes
 /// its own content whoever wrote it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy)]
 struct CacheKey {
     w: u32,
     h: u32,
@@ -620,8 +620,7 @@ struct CacheKey {
     saturation: Option<u8>,
     /// Level 0 was built from the frames (not skipped for a coarser finest level).
     level0: bool,
-    /// Level 1 is the despeckled one, with this opening radius (0: reduced from level 0,
-    /// which the cache does not hold).
+    /// Level 1 is the despeckled one, with this opening radius (0: reduced from level 0).
     despeckle: u8,
     /// Speck marks on level 0 (0: none).
     speck_level: u8,
@@ -866,21 +865,6 @@ impl Flow {
         cache: &mut [u16],
     ) -> Motion {
         self.run(prev, cur, params, words, bytes, Some(cache), |_| {})
-    }
-
-    /// [`Flow::estimate_cached`] with [`Flow::estimate_probed`]'s `probe`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn estimate_cached_probed<F: FnMut(FlowPhase)>(
-        &mut self,
-        prev: ImageView<'_, u8>,
-        cur: ImageView<'_, u8>,
-        params: &FlowParams,
-        words: &mut [u32],
-        bytes: &mut [u8],
-        cache: &mut [u16],
-        probe: F,
-    ) -> Motion {
-        self.run(prev, cur, params, words, bytes, Some(cache), probe)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -1170,6 +1154,8 @@ fn estimate_with<F: FnMut(FlowPhase)>(
     let despeckle =
         levels > 1 && cfg.despeckle > 0 && bytes.len() >= pyramid::open_bytes(w, cfg.despeckle);
     let level0 = finest == 0 || !despeckle;
+    // snow specks taint the full-resolution plane when it is solved
+    let specks_marked = despeckle && finest == 0 && cfg.speck_level > 0;
     // sizes fit u32 (a pyramid this large would not fit any scratch); the radius is at
     // most DESPECKLE_MAX (3 bits), the levels at most LEVELS_MAX (4 bits)
     let key = CacheKey {
@@ -1180,11 +1166,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
         saturation: cfg.saturation,
         level0,
         despeckle: if despeckle { cfg.despeckle as u8 } else { 0 },
-        speck_level: if despeckle && finest == 0 {
-            cfg.speck_level
-        } else {
-            0
-        },
+        speck_level: if specks_marked { cfg.speck_level } else { 0 },
     };
     // the plane words each frame's pyramid occupies: level 0 when it is built, and the
     // levels above it, which lie one after another
@@ -1230,8 +1212,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
         let (lo, hi) = planes.split_at_mut(layout.offset[k]);
         let dst = &mut hi[..lw * lh];
         if k == 1 && despeckle {
-            // the specks also taint the full-resolution plane when it is solved
-            let specks = (finest == 0 && cfg.speck_level > 0).then(|| {
+            let specks = specks_marked.then(|| {
                 let reach = pyramid::Kernel::gaussian(cfg.sigma).radius + 1;
                 (&mut lo[..w * h], cfg.speck_level, reach)
             });
@@ -1270,7 +1251,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
     }
     probe(FlowPhase::Pyramid);
     // without a saturation level or speck marks no pixel is tainted
-    let tainted = cfg.saturation.is_some() || (despeckle && finest == 0 && cfg.speck_level > 0);
+    let tainted = cfg.saturation.is_some() || specks_marked;
     let plane = |k: usize| {
         let (lw, lh) = layout.dims[k];
         (

@@ -78,10 +78,11 @@ fn tophat4(a: u32, b: u32, tau1: u32) -> u32 {
     r
 }
 
-/// Little-endian word of 4 bytes (one unaligned load on ARMv7-M).
-#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+/// Little-endian word of 4 bytes (one unaligned load on ARMv7-M); 0 unless `b` holds
+/// exactly 4 (the pyramid's two-pixel vertical pass reads its rows with it too).
+#[cfg_attr(not(any(target_arch = "arm", test)), allow(dead_code))]
 #[inline(always)]
-fn word(b: &[u8]) -> u32 {
+pub(super) fn word(b: &[u8]) -> u32 {
     match b.try_into() {
         Ok(a) => u32::from_le_bytes(a),
         Err(_) => 0,

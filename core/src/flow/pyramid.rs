@@ -195,6 +195,46 @@ fn vertical<const R: usize>(
     vertical_lanes::<R>(img, w, h, y, lo, span, vt, out);
 }
 
+/// The rows of [`vertical`]'s taps for output row `y`, columns `lo..lo + span`:
+/// `ups[k]` and `dns[k]` are rows y − k and y + k (clamped), `ups[0]` = `dns[0]` row y.
+#[inline(always)]
+fn tap_rows<const R: usize>(
+    img: &[u8],
+    w: usize,
+    h: usize,
+    y: usize,
+    lo: usize,
+    span: usize,
+) -> ([&[u8]; RADIUS_MAX + 1], [&[u8]; RADIUS_MAX + 1]) {
+    let row = |k: isize| {
+        let yy = clamp_index(y as isize + k, h);
+        &img[yy * w + lo..yy * w + lo + span]
+    };
+    let centre = row(0);
+    let mut ups: [&[u8]; RADIUS_MAX + 1] = [centre; RADIUS_MAX + 1];
+    let mut dns: [&[u8]; RADIUS_MAX + 1] = [centre; RADIUS_MAX + 1];
+    for k in 1..=R {
+        ups[k] = row(-(k as isize));
+        dns[k] = row(k as isize);
+    }
+    (ups, dns)
+}
+
+/// One output pixel `i` of [`vertical`] from its tap rows, in scalar u16 arithmetic.
+#[inline(always)]
+fn vertical_at<const R: usize>(
+    ups: &[&[u8]; RADIUS_MAX + 1],
+    dns: &[&[u8]; RADIUS_MAX + 1],
+    vt: &[u16; RADIUS_MAX + 1],
+    i: usize,
+) -> u16 {
+    let mut a = vt[0] * ups[0][i] as u16;
+    for k in 1..=R {
+        a += vt[k] * (ups[k][i] as u16 + dns[k][i] as u16);
+    }
+    (a + 1) >> 1
+}
+
 /// [`vertical`] in two u16 lanes of a u32 (pixels x and x + 2, then x + 1 and x + 3, from
 /// one 4-byte load), for scalar cores. Exact: the taps sum to 256, so every lane's
 /// partial sum is at most 255 · 256 = 65,280 and no product or sum carries into the
@@ -213,29 +253,14 @@ fn vertical_pairs<const R: usize>(
     vt: &[u16; RADIUS_MAX + 1],
     out: &mut [u16],
 ) {
-    let row = |k: isize| {
-        let yy = clamp_index(y as isize + k, h);
-        &img[yy * w + lo..yy * w + lo + span]
-    };
-    let centre = row(0);
-    let mut ups: [&[u8]; RADIUS_MAX + 1] = [centre; RADIUS_MAX + 1];
-    let mut dns: [&[u8]; RADIUS_MAX + 1] = [centre; RADIUS_MAX + 1];
-    for k in 1..=R {
-        ups[k] = row(-(k as isize));
-        dns[k] = row(k as isize);
-    }
+    let (ups, dns) = tap_rows::<R>(img, w, h, y, lo, span);
     let out = &mut out[..span];
     let quads = span / 4;
-    let word = |r: &[u8], c: usize| -> u32 {
-        match r.get(c..c + 4) {
-            Some(&[a, b, c, d]) => u32::from_le_bytes([a, b, c, d]),
-            _ => 0,
-        }
-    };
+    let word = |r: &[u8], c: usize| bytes::word(r.get(c..c + 4).unwrap_or(&[]));
     const LANES: u32 = 0x00FF_00FF;
     for q in 0..quads {
         let c = 4 * q;
-        let v = word(centre, c);
+        let v = word(ups[0], c);
         let t0 = vt[0] as u32;
         let (mut even, mut odd) = (t0 * (v & LANES), t0 * ((v >> 8) & LANES));
         for k in 1..=R {
@@ -254,11 +279,7 @@ fn vertical_pairs<const R: usize>(
         }
     }
     for i in 4 * quads..span {
-        let mut a = vt[0] * centre[i] as u16;
-        for k in 1..=R {
-            a += vt[k] * (ups[k][i] as u16 + dns[k][i] as u16);
-        }
-        out[i] = (a + 1) >> 1;
+        out[i] = vertical_at::<R>(&ups, &dns, vt, i);
     }
 }
 
@@ -276,17 +297,8 @@ fn vertical_lanes<const R: usize>(
     vt: &[u16; RADIUS_MAX + 1],
     out: &mut [u16],
 ) {
-    let row = |k: isize| {
-        let yy = clamp_index(y as isize + k, h);
-        &img[yy * w + lo..yy * w + lo + span]
-    };
-    let centre = row(0);
-    let mut ups: [&[u8]; RADIUS_MAX + 1] = [centre; RADIUS_MAX + 1];
-    let mut dns: [&[u8]; RADIUS_MAX + 1] = [centre; RADIUS_MAX + 1];
-    for k in 1..=R {
-        ups[k] = row(-(k as isize));
-        dns[k] = row(k as isize);
-    }
+    let (ups, dns) = tap_rows::<R>(img, w, h, y, lo, span);
+    let centre = ups[0];
     let out = &mut out[..span];
     let mut c = 0;
     while c < span {
@@ -297,12 +309,8 @@ fn vertical_lanes<const R: usize>(
             span.saturating_sub(CHUNK)
         };
         if span < CHUNK {
-            for i in 0..span {
-                let mut a = vt[0] * centre[i] as u16;
-                for k in 1..=R {
-                    a += vt[k] * (ups[k][i] as u16 + dns[k][i] as u16);
-                }
-                out[i] = (a + 1) >> 1;
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = vertical_at::<R>(&ups, &dns, vt, i);
             }
             return;
         }
@@ -354,8 +362,6 @@ fn smooth_r<const R: usize>(
     both: bool,
 ) {
     let r = R;
-    // the first frame to compute: 0 (previous) or, its halves being cached, 1 (current)
-    let first = (!both) as usize;
     let mut vt = [0u16; RADIUS_MAX + 1];
     let mut ht = [0u16; RADIUS_MAX + 1];
     for k in 0..=R {
@@ -368,7 +374,8 @@ fn smooth_r<const R: usize>(
     let (fp, rest) = rest.split_at_mut(w);
     let (tp, hbuf) = rest.split_at_mut(w);
     let _ = tmp;
-    // Which rows hold a saturated pixel (most hold none, and their taint pass is skipped).
+    // Which rows hold a saturated pixel (most hold none, and their taint pass is skipped;
+    // the previous frame's never, when its halves come from the cache).
     if let Some(s) = saturation {
         for y in 0..h {
             let a = &prev[y * w..(y + 1) * w];
@@ -421,7 +428,7 @@ fn smooth_r<const R: usize>(
     if let Some(s) = saturation {
         let reach = reach as usize;
         for y in 0..h {
-            for k in first..2 {
+            for k in 0..2 {
                 if row_sat[2 * y + k] == 0 {
                     continue;
                 }
@@ -653,7 +660,6 @@ fn opened_from<const FIRST: usize>(
     bytes: &mut [u8],
     mut specks: Option<(&mut [u32], u8, usize)>,
 ) -> bool {
-    let first = FIRST;
     let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
     let ne = 2 * r + 1;
     if w < 2 || h < 2 || bytes.len() < open_bytes(w, r) || dst.len() < dw * dh {
@@ -681,7 +687,7 @@ fn opened_from<const FIRST: usize>(
             let need_e = (next_o + r).min(h - 1);
             while next_e <= need_e {
                 // erosion row: vertical then horizontal min
-                for k in first..2 {
+                for k in FIRST..2 {
                     let src = img(k);
                     let y0 = next_e.saturating_sub(r);
                     let y1 = (next_e + r).min(h - 1);
@@ -693,7 +699,7 @@ fn opened_from<const FIRST: usize>(
                 next_e += 1;
             }
             // opened row: vertical then horizontal max over the erosion ring
-            for k in first..2 {
+            for k in FIRST..2 {
                 let y0 = next_o.saturating_sub(r);
                 let y1 = (next_o + r).min(h - 1);
                 let slot = |yy: usize| (k * ne + yy % ne) * w;
@@ -723,7 +729,7 @@ fn opened_from<const FIRST: usize>(
             // level-0 columns x0 .. x1 (even x0); local index = column − (x0 − 2)
             let x1 = (x0 + RBLOCK).min(w);
             let n = x1 - x0;
-            for k in first..2 {
+            for k in FIRST..2 {
                 let rows = &rows[k];
                 let (v, hs) = if k == 0 {
                     (&mut vp, &mut hp)
@@ -770,7 +776,7 @@ fn opened_from<const FIRST: usize>(
                 }
             }
             let o = out.get_mut(x0 / 2..(x0 + n).div_ceil(2)).unwrap_or(&mut []);
-            if first == 0 {
+            if FIRST == 0 {
                 for ((o, p), c) in o.iter_mut().zip(hp.chunks_exact(2)).zip(hc.chunks_exact(2)) {
                     *o = p[0] as u32 | (c[0] as u32) << 16;
                 }
@@ -782,7 +788,7 @@ fn opened_from<const FIRST: usize>(
             x0 = x1;
         }
         if let Some(sat) = saturation {
-            for k in first..2 {
+            for k in FIRST..2 {
                 // column maxima of the five rows, then the 5-wide window at even columns
                 vertical_pick::<true>(t, 0, 4, |q| rows[k][q]);
                 if bytes::max_of(t) >= sat {
@@ -1004,6 +1010,14 @@ mod tests {
                 }
             }
         }
+        // the vertical taps as `smooth_r` takes them from the kernel
+        let taps = |k: &Kernel| {
+            let mut vt = [0u16; RADIUS_MAX + 1];
+            for (d, t) in vt.iter_mut().enumerate().take(k.radius + 1) {
+                *t = k.taps[k.radius + d] as u16;
+            }
+            vt
+        };
         let (w, h) = (37, 15);
         let mut img = noise(w * h, 3);
         // saturated rows and columns: the largest lane sums
@@ -1017,10 +1031,7 @@ mod tests {
         }
         for sigma in [0.5, 0.8, 1.2, 1.7, 2.4, 3.0] {
             let k = Kernel::gaussian(sigma);
-            let mut vt = [0u16; RADIUS_MAX + 1];
-            for (d, t) in vt.iter_mut().enumerate().take(k.radius + 1) {
-                *t = k.taps[k.radius + d] as u16;
-            }
+            let vt = taps(&k);
             match k.radius {
                 1 => both::<1>(&img, w, h, &vt),
                 2 => both::<2>(&img, w, h, &vt),
@@ -1032,12 +1043,7 @@ mod tests {
         }
         // an all-255 frame: every lane at its bound, 255 · 256
         let full = TestBuf::new(255u8, w * h);
-        let k = Kernel::gaussian(1.2);
-        let mut vt = [0u16; RADIUS_MAX + 1];
-        for (d, t) in vt.iter_mut().enumerate().take(k.radius + 1) {
-            *t = k.taps[k.radius + d] as u16;
-        }
-        both::<3>(&full, w, h, &vt);
+        both::<3>(&full, w, h, &taps(&Kernel::gaussian(1.2)));
     }
 
     #[test]
