@@ -844,6 +844,10 @@ struct Band<'a> {
     slack: f32,
 }
 
+/// Pixels of a band step tested as one word ([`Band::step_word`]): the
+/// cross range of a 3 px ρ bin is at most ⌈3·√2 + 2·[`SLACK`]⌉ + 1 = 6 px wide.
+const STEP_SPAN: usize = 6;
+
 /// Slack of the band walk each side of the band's float edges (px).
 const SLACK: f32 = 0.125;
 
@@ -998,27 +1002,97 @@ impl Band<'_> {
         let (ds, dm) = if along_x { (1, self.w) } else { (self.w, 1) };
         for s in 0..major {
             let (from, to) = self.cross_range(s);
-            for m in from..to + 1 {
-                let e = edges.get(s * ds + m * dm).copied().unwrap_or(0);
-                // most band pixels are not edges: test that before anything else
-                if e & 0xC0 != EDGE {
-                    continue;
+            let Some((bytes, mut cand)) = Self::step_word(edges, s * ds, dm, from, to) else {
+                // a wide band: pixel by pixel
+                for m in from..to + 1 {
+                    let e = edges.get(s * ds + m * dm).copied().unwrap_or(0);
+                    let (x, y) = if along_x { (s, m) } else { (m, s) };
+                    if self.member(e, x, y) {
+                        self.take(&mut run, (x, y, s), per, edges, taken, p, out, c);
+                    }
                 }
+                continue;
+            };
+            while cand != 0 {
+                let j = cand.trailing_zeros() / 8;
+                cand &= cand - 1;
+                let e = (bytes >> (8 * j)) as u8;
+                let m = from + j as usize;
                 let (x, y) = if along_x { (s, m) } else { (m, s) };
-                if !self.member(e, x, y) {
-                    continue;
+                if self.member(e, x, y) {
+                    self.take(&mut run, (x, y, s), per, edges, taken, p, out, c);
                 }
-                // a gap longer than fill_gap ends the run
-                if run.n > 0 && s > run.s1 && (s - run.s1) as f32 * per > p.fill_gap {
-                    self.close(&run, edges, taken, p, out, c);
-                    run = Run::default();
-                }
-                run.add(x as f32, y as f32, s);
             }
         }
         if run.n > 0 {
             self.close(&run, edges, taken, p, out, c);
         }
+    }
+
+    /// The step's pixels `base + m·dm`, m in `from..=to`, up to [`STEP_SPAN`] of them as
+    /// bytes of a word (byte j = pixel from + j), and bit 7 set in the bytes of the
+    /// unused edge pixels among them ([`canny::state_bytes`]): one word test per step
+    /// instead of a branch per pixel and a loop of varying length, which were
+    /// mispredicted about twice a step. Wider spans (a `rho_step` above about 4 px)
+    /// return `None`.
+    #[inline(always)]
+    fn step_word(
+        edges: &[u8],
+        base: usize,
+        dm: usize,
+        from: usize,
+        to: usize,
+    ) -> Option<(u64, u64)> {
+        let n = (to + 1).saturating_sub(from);
+        if n == 0 {
+            return Some((0, 0));
+        }
+        if n > STEP_SPAN {
+            return None;
+        }
+        let start = base + from * dm;
+        let bytes = if dm == 1 {
+            match edges.get(start..start + 8) {
+                Some(b) => u64::from_le_bytes(<[u8; 8]>::try_from(b).ok()?),
+                None => (0..n).fold(0u64, |v, j| {
+                    v | (u64::from(edges.get(start + j).copied().unwrap_or(0)) << (8 * j))
+                }),
+            }
+        } else if let Some(col) = edges.get(start..start + (STEP_SPAN - 1) * dm + 1) {
+            // all STEP_SPAN pixels are in the frame (the bytes past `to` are masked off
+            // below)
+            (0..STEP_SPAN).fold(0u64, |v, j| {
+                v | (u64::from(col.get(j * dm).copied().unwrap_or(0)) << (8 * j))
+            })
+        } else {
+            (0..n).fold(0u64, |v, j| {
+                v | (u64::from(edges.get(start + j * dm).copied().unwrap_or(0)) << (8 * j))
+            })
+        };
+        let lanes = u64::MAX >> (64 - 8 * n);
+        Some((bytes, canny::state_bytes(bytes, EDGE) & lanes))
+    }
+
+    /// Adds member (x, y) at step `s` to `run`, first closing the run when the gap
+    /// since its last member is longer than `fill_gap`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn take(
+        &self,
+        run: &mut Run,
+        (x, y, s): (usize, usize, usize),
+        per: f32,
+        edges: &mut [u8],
+        taken: &mut u32,
+        p: &HoughParams,
+        out: &mut Segments,
+        c: &mut HoughCounters,
+    ) {
+        if run.n > 0 && s > run.s1 && (s - run.s1) as f32 * per > p.fill_gap {
+            self.close(run, edges, taken, p, out, c);
+            *run = Run::default();
+        }
+        run.add(x as f32, y as f32, s);
     }
 
     /// Whether an end of `l` lies within [`BORDER_REACH`] of the frame's border.
@@ -1687,6 +1761,48 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_step_word_holds_the_steps_pixels_and_marks_the_unused_edge_pixels() {
+        // bytes in all four states, every direction
+        let mut edges = [0u8; W * H];
+        let mut rng = 11u32;
+        for e in edges.iter_mut() {
+            rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
+            *e = (rng >> 24) as u8;
+        }
+        let mut checked = [0usize; 2];
+        for dm in [1, W] {
+            let major = if dm == 1 { H } else { W };
+            let minor = if dm == 1 { W } else { H };
+            for s in [0, 1, major / 2, major - 2, major - 1] {
+                let base = if dm == 1 { s * W } else { s };
+                for from in 0..minor {
+                    for to in from..(from + 9).min(minor) {
+                        let got = Band::step_word(&edges, base, dm, from, to);
+                        let n = to + 1 - from;
+                        let Some((bytes, cand)) = got else {
+                            assert!(n > STEP_SPAN, "dm {dm}, s {s}, {from}..={to}");
+                            continue;
+                        };
+                        assert!(n <= STEP_SPAN);
+                        let mut want = 0u64;
+                        for j in 0..n {
+                            let e = edges[base + (from + j) * dm];
+                            assert_eq!((bytes >> (8 * j)) as u8, e, "dm {dm}, s {s}, {from}+{j}");
+                            if e & 0xC0 == EDGE {
+                                want |= 0x80 << (8 * j);
+                            }
+                        }
+                        assert_eq!(cand, want, "dm {dm}, s {s}, {from}..={to}");
+                        checked[(want != 0) as usize] += 1;
+                    }
+                }
+            }
+        }
+        // both kinds of step were seen, the frame's last pixels among them
+        assert!(checked[0] > 100 && checked[1] > 1000, "{checked:?}");
     }
 
     #[test]
