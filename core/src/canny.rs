@@ -1332,12 +1332,10 @@ fn nms_row<const SUB: bool>(
         }
     }
     if let Some(inner) = sec.get_mut(1..w - 1) {
+        // without a branch: about one pixel in eight is kept, at no pattern a branch
+        // predictor can learn
         for (e, &k) in inner.iter_mut().zip(keep.get(1..w - 1).unwrap_or(&[])) {
-            *e = if k & 1 != 0 {
-                WEAK | dirs.get(*e as usize).copied().unwrap_or(0)
-            } else {
-                0
-            };
+            *e = (WEAK | dirs[*e as usize]) & (k as u8 & 1).wrapping_neg();
         }
     }
 }

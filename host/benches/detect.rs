@@ -287,6 +287,24 @@ fn main() {
         return;
     }
 
+    // `DETECT_TIME=N`: the median of N timed calls on each frame, one line, and exit: a
+    // quick run to alternate with another build's (two builds' figures compare only
+    // within a pair of adjacent runs; this machine's speed drifts over seconds)
+    if let Some(n) = std::env::var("DETECT_TIME")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+    {
+        let mut line = String::new();
+        for (name, f) in [("snow", &snow), ("structure", &lines)] {
+            let img = ImageView::new(f, W, H).unwrap();
+            let m = median_us(n.max(1), || {
+                detect::detect(black_box(img), &params, &mut words, &mut bytes, &mut out);
+            });
+            line += &format!("{name} {m:.1} us  ");
+        }
+        println!("{}", line.trim_end());
+        return;
+    }
     // `DETECT_CALLS=N`: run the whole detector N times on the structured frame and exit
     // (for `valgrind --tool=callgrind`: instructions per call = total / N)
     if let Some(n) = std::env::var("DETECT_CALLS")
