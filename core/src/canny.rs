@@ -1441,13 +1441,31 @@ fn auto_high(mags: &[u32], hist: &[u32], h2: &mut [u32], max: f32, not_edges: f3
     let r1 = rank - cum;
     // level 2: the next 8 bits inside that bucket
     h2.iter_mut().for_each(|c| *c = 0);
-    for &v in mags {
-        if (v >> 23) as usize == e {
-            if let Some(c) = h2.get_mut(((v >> 15) & 0xFF) as usize) {
+    if h2.len() >= 256 + SINKS {
+        // without a branch (a good part of the pixels is in bucket e, in no pattern a
+        // predictor learns): the other pixels count in SINKS slots past the 256 bins,
+        // in turn, so that no one slot's count is a chain of dependent increments
+        for (i, &v) in mags.iter().enumerate() {
+            let hit = (v >> 23) as usize == e;
+            let bin = if hit {
+                ((v >> 15) & 0xFF) as usize
+            } else {
+                256 + (i % SINKS)
+            };
+            if let Some(c) = h2.get_mut(bin) {
                 *c += 1;
             }
         }
+    } else {
+        for &v in mags {
+            if (v >> 23) as usize == e {
+                if let Some(c) = h2.get_mut(((v >> 15) & 0xFF) as usize) {
+                    *c += 1;
+                }
+            }
+        }
     }
+    let h2 = h2.get(..256).unwrap_or(h2);
     let mut cum2 = 0usize;
     let mut m8 = 255u32;
     for (i, &c) in h2.iter().enumerate() {
@@ -1475,6 +1493,10 @@ fn auto_high(mags: &[u32], hist: &[u32], h2: &mut [u32], max: f32, not_edges: f3
     };
     (b + 1) as f32 / 64.0 * max
 }
+
+/// Slots past [`auto_high`]'s 256 second-level bins that count the pixels outside the
+/// bucket, in turn.
+const SINKS: usize = 8;
 
 /// atan(t) for t in [0, 1], max error about 0.0015 rad (0.09°).
 #[inline]
@@ -1553,14 +1575,16 @@ fn hysteresis_with<const ALONG: bool>(edges: &mut [u8], w: usize, stack: &mut [u
                     if ALONG && !(along(step, dp) && along(step, direction(*e))) {
                         continue;
                     }
-                    if st == WEAK || st == STRONG {
-                        *e |= EDGE;
-                        // every pixel is pushed at most once, so stack_len < n ≤ stack.len()
-                        if let Some(s) = stack.get_mut(stack_len) {
-                            *s = q as u32;
-                            stack_len += 1;
-                        }
+                    // pushed without a branch (about a quarter of the neighbours
+                    // join, in no pattern a predictor learns): the slot is written
+                    // always and kept only by a joining pixel. Every pixel is pushed
+                    // at most once, so a joining pixel finds stack_len < n ≤ stack.len()
+                    let join = st == WEAK || st == STRONG;
+                    *e |= EDGE & (join as u8).wrapping_neg();
+                    if let Some(s) = stack.get_mut(stack_len) {
+                        *s = q as u32;
                     }
+                    stack_len += join as usize;
                 }
             }
         }
@@ -2197,7 +2221,12 @@ pub fn canny_probed<F: FnMut(CannyPhase)>(
     // region b: ring, gx, gy and NMS rows (5·w words), then the two 256-bin histograms
     let (b, hists) = b.split_at_mut((5 * w).min(b.len()));
     let (hist, h2) = hists.split_at_mut(256.min(hists.len()));
-    let h2 = h2.get_mut(..256).unwrap_or(&mut []);
+    // 256 bins and, where the scratch has room (it has at any size scratch_words
+    // allows for), the sinks
+    let h2 = match h2.len() {
+        l if l >= 256 => h2.get_mut(..l.min(256 + SINKS)).unwrap_or(&mut []),
+        _ => &mut [],
+    };
     hist.iter_mut().for_each(|c| *c = 0);
     let max_magnitude = gradient(a, b, edges, w, h, params.auto.then_some(&mut *hist));
     probe(CannyPhase::Gradient);
