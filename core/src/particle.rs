@@ -277,7 +277,9 @@ pub fn normal(rng: &mut Rng) -> f32 {
     ) {
         let x = (u >> 8) as f32 * xi * (1.0 / 16_777_216.0);
         if x < xn {
-            return if u & 128 != 0 { -x } else { x };
+            // the sign bit from bit 7 of u: the same bits as `-x`, without the branch
+            // (taken half the time at random, it was mispredicted half the time)
+            return f32::from_bits(x.to_bits() ^ ((u & 128) << 24));
         }
     }
     normal_slow(rng, u)

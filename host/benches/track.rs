@@ -106,15 +106,25 @@ fn steps_only() -> bool {
     let mut out = Tracks::new();
     // SNOWLINE_TRACK_FULL=1: weight the particles with the full filter (the baseline)
     let full = var("SNOWLINE_TRACK_FULL", 0) != 0;
+    // each step timed too: the median is a quick figure to alternate with another
+    // build's (under callgrind it is meaningless, and the count is unaffected)
+    let mut t = Vec::with_capacity(n);
     for _ in 0..n {
         let g = GaborScorer { img, params: GP };
+        let s = std::time::Instant::now();
         if full {
             pool.step(&FullScorer(g), &STILL, dets, &p, 1, &mut out);
         } else {
             pool.step(&g, &STILL, dets, &p, 1, &mut out);
         }
+        t.push(s.elapsed().as_secs_f64() * 1e6);
     }
-    println!("{n} steps, {} live trackers", pool.len());
+    t.sort_by(|a, b| a.total_cmp(b));
+    let median = t.get(n / 2).copied().unwrap_or(0.0);
+    println!(
+        "{n} steps, {} live trackers, median step {median:.1} us",
+        pool.len()
+    );
     true
 }
 
