@@ -1441,10 +1441,11 @@ fn auto_high(mags: &[u32], hist: &[u32], h2: &mut [u32], max: f32, not_edges: f3
     let r1 = rank - cum;
     // level 2: the next 8 bits inside that bucket
     h2.iter_mut().for_each(|c| *c = 0);
-    if h2.len() >= 256 + SINKS {
+    if h2.len() >= 256 + SINKS && !cfg!(target_arch = "arm") {
         // without a branch (a good part of the pixels is in bucket e, in no pattern a
         // predictor learns): the other pixels count in SINKS slots past the 256 bins,
-        // in turn, so that no one slot's count is a chain of dependent increments
+        // in turn, so that no one slot's count is a chain of dependent increments (the
+        // Cortex-M7, which pays instructions rather than mispredictions, branches)
         for (i, &v) in mags.iter().enumerate() {
             let hit = (v >> 23) as usize == e;
             let bin = if hit {
@@ -1575,16 +1576,28 @@ fn hysteresis_with<const ALONG: bool>(edges: &mut [u8], w: usize, stack: &mut [u
                     if ALONG && !(along(step, dp) && along(step, direction(*e))) {
                         continue;
                     }
-                    // pushed without a branch (about a quarter of the neighbours
-                    // join, in no pattern a predictor learns): the slot is written
-                    // always and kept only by a joining pixel. Every pixel is pushed
-                    // at most once, so a joining pixel finds stack_len < n ≤ stack.len()
+                    // every pixel is pushed at most once, so a joining pixel finds
+                    // stack_len < n ≤ stack.len()
                     let join = st == WEAK || st == STRONG;
-                    *e |= EDGE & (join as u8).wrapping_neg();
-                    if let Some(s) = stack.get_mut(stack_len) {
-                        *s = q as u32;
+                    if cfg!(target_arch = "arm") {
+                        // the Cortex-M7 pays instructions, not mispredictions
+                        if join {
+                            *e |= EDGE;
+                            if let Some(s) = stack.get_mut(stack_len) {
+                                *s = q as u32;
+                                stack_len += 1;
+                            }
+                        }
+                    } else {
+                        // without a branch (about a quarter of the neighbours join, in
+                        // no pattern a predictor learns): the slot is written always
+                        // and kept only by a joining pixel
+                        *e |= EDGE & (join as u8).wrapping_neg();
+                        if let Some(s) = stack.get_mut(stack_len) {
+                            *s = q as u32;
+                        }
+                        stack_len += join as usize;
                     }
-                    stack_len += join as usize;
                 }
             }
         }
