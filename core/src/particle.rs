@@ -544,7 +544,9 @@ pub fn floor_counts(w: &[f32], n_out: usize, counts: &mut [u32]) -> usize {
     let mut total = 0usize;
     for (c, &wi) in counts.iter_mut().zip(w) {
         let x = nf * wi;
-        *c = if x >= 1.0 { math::floor(x) as u32 } else { 0 };
+        // the cast truncates, which is ⌊x⌋ for x ≥ 0, and takes negative values and NaN
+        // to 0 (no branch on x ≥ 1, which the weights decide at random)
+        *c = x as u32;
         total += *c as usize;
     }
     for c in counts.iter_mut().rev() {
