@@ -221,7 +221,61 @@ fn run<M: Measurement>(g: &mut BenchmarkGroup<'_, M>) {
     }
 }
 
+/// Median wall time of `f` over `n` runs (after 20 warm-up runs), in µs.
+fn median_us(n: usize, mut f: impl FnMut()) -> f64 {
+    for _ in 0..20 {
+        f();
+    }
+    let mut t: Vec<f64> = (0..n)
+        .map(|_| {
+            let s = std::time::Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    t.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    t[n / 2]
+}
+
+/// `FLOW_TIME=N`: the medians of N timed calls of the full, cached and one-step estimates
+/// on each pair, one line, and exit (a quick run to alternate with another build's; this
+/// machine's speed drifts over seconds, so builds compare only within adjacent runs).
+fn quick(n: usize) {
+    let mut words = vec![0u32; scratch_words(W, H)];
+    let mut bytes = vec![0u8; W * H];
+    let d = FlowParams::DEFAULT;
+    let mut line = String::new();
+    for (name, a, b) in &pairs() {
+        let (va, vb) = (
+            ImageView::new(a, W, H).unwrap(),
+            ImageView::new(b, W, H).unwrap(),
+        );
+        let full = median_us(n, || {
+            black_box(Flow::new().estimate(va, vb, &d, &mut words, &mut bytes));
+        });
+        let mut primed = vec![0u16; cache_len(W, H)];
+        Flow::new().estimate_cached(vb, va, &d, &mut words, &mut bytes, &mut primed);
+        let mut cache = primed.clone();
+        let cached = median_us(n, || {
+            cache.copy_from_slice(&primed);
+            black_box(Flow::new().estimate_cached(va, vb, &d, &mut words, &mut bytes, &mut cache));
+        });
+        let one = median_us(n, || {
+            black_box(one_step(va, vb, &d, &mut words, &mut bytes).ok());
+        });
+        line += &format!("{name}: full {full:.1} cached {cached:.1} one {one:.1} us  ");
+    }
+    println!("{}", line.trim_end());
+}
+
 fn main() {
+    if let Some(n) = std::env::var("FLOW_TIME")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+    {
+        quick(n.max(1));
+        return;
+    }
     let mut c = Criterion::default().configure_from_args();
     {
         let mut g = c.benchmark_group("flow_340x185");
