@@ -16,14 +16,17 @@
 //! m = Gx·a + Gy·b, where a = [1, 0, x, −y, x, y] and b = [0, 1, y, x, −y, x] are linear in
 //! (x, y), every entry of N is a sum of Gx², GxGy, Gy² times {1, x, y, x², xy, y²}, and
 //! every entry of b of GxGt, GyGt times {1, x, y}. Along a row y is fixed, so the inner
-//! loop keeps 13 running sums (9 for N, 4 for b) plus 2 for diagnostics, in 4 lanes that
-//! the compiler maps onto SIMD registers, and the row's sums are spread over the y
+//! loop keeps 13 running sums (9 for N, 4 for b) plus 2 for diagnostics, in 8 lanes that
+//! the compiler maps onto SIMD registers (one AVX2 register per sum, two SSE2 ones), and the row's sums are spread over the y
 //! monomials once per row. [`naive_pass`] is the deliberately direct reference.
 
 use super::pyramid::{TAINT, UNIT, VALUE_MASK};
 use crate::geometry::Affine;
 
-const LANES: usize = 4;
+/// Lanes of the running sums. Eight since session 14: one AVX2 register per sum on the
+/// x86-64-v3 host build (.cargo/config.toml); a lane count is part of the outputs' bits
+/// (each lane sums every eighth pixel), so every target uses the same.
+const LANES: usize = 8;
 /// Running sums per row: q·{1, x, x²} for q ∈ {xx, xy, yy}, r·{1, x} for r ∈ {xt, yt},
 /// Σw, Σw·Gt².
 const NACC: usize = 15;
@@ -440,36 +443,21 @@ fn accumulate<const ROBUST: bool, const CHECK: bool>(
             pixel::<ROBUST, CHECK>(&mut acc, 0, xs, gx, gy, f32::from_bits(d[i]), inv_c2);
         }
     }
-    // on the Cortex-M (no SIMD) the 4 x 15 running sums cannot stay in registers across
+    // on the Cortex-M (no SIMD) the 8 x 15 running sums cannot stay in registers across
     // the lanes: one lane at a time keeps its 15 in registers. Each lane's sums receive
     // the same pixels in the same order (and lane 0 the tail after them), so the sums
     // are the same bits.
     #[cfg(target_arch = "arm")]
     {
-        lane_sums::<ROBUST, CHECK, 0>(
-            (right, left, up, dn, d),
-            (lane_x[0], step),
-            inv_c2,
-            &mut acc,
-        );
-        lane_sums::<ROBUST, CHECK, 1>(
-            (right, left, up, dn, d),
-            (lane_x[1], step),
-            inv_c2,
-            &mut acc,
-        );
-        lane_sums::<ROBUST, CHECK, 2>(
-            (right, left, up, dn, d),
-            (lane_x[2], step),
-            inv_c2,
-            &mut acc,
-        );
-        lane_sums::<ROBUST, CHECK, 3>(
-            (right, left, up, dn, d),
-            (lane_x[3], step),
-            inv_c2,
-            &mut acc,
-        );
+        let rows = (right, left, up, dn, d);
+        lane_sums::<ROBUST, CHECK, 0>(rows, (lane_x[0], step), inv_c2, &mut acc);
+        lane_sums::<ROBUST, CHECK, 1>(rows, (lane_x[1], step), inv_c2, &mut acc);
+        lane_sums::<ROBUST, CHECK, 2>(rows, (lane_x[2], step), inv_c2, &mut acc);
+        lane_sums::<ROBUST, CHECK, 3>(rows, (lane_x[3], step), inv_c2, &mut acc);
+        lane_sums::<ROBUST, CHECK, 4>(rows, (lane_x[4], step), inv_c2, &mut acc);
+        lane_sums::<ROBUST, CHECK, 5>(rows, (lane_x[5], step), inv_c2, &mut acc);
+        lane_sums::<ROBUST, CHECK, 6>(rows, (lane_x[6], step), inv_c2, &mut acc);
+        lane_sums::<ROBUST, CHECK, 7>(rows, (lane_x[7], step), inv_c2, &mut acc);
         let mut a = [0f32; NACC];
         for (k, s) in a.iter_mut().enumerate() {
             *s = acc.get(k).map_or(0.0, |r| r[0]);
