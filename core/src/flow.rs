@@ -1300,6 +1300,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
     // 3. coarse to fine
     let mut robust = report.warm_started;
     let mut last = Step::Fail(NoMotion::Blank);
+    let mut last_system = None;
     for k in (finest..levels).rev() {
         let (pl, lw, lh) = plane(k);
         let fr = lk::Frame::of(lw, lh);
@@ -1335,8 +1336,10 @@ fn estimate_with<F: FnMut(FlowPhase)>(
                 _ => lk::pass(pl, lw, lh, warp, &fr, inv_c2, tainted, ring),
             };
             let (n, rhs) = m.normal_equations();
-            let rc = solve::rcond(&n);
-            report.rcond = rc;
+            // the gate without the eigenvalues where it can (the same answer,
+            // `solve::rcond_at_least`); the report's figure is the last system's, below
+            let conditioned = solve::rcond_at_least(&n, cfg.min_rcond);
+            last_system = Some(n);
             report.uncertainty = (1u32 << k) as f32
                 * solve::corner_sigma(&n, lw as f32 / fr.norm, lh as f32 / fr.norm)
                 * math::sqrt(m.residual / m.weight.max(1.0));
@@ -1349,7 +1352,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
             };
             last = if !ge(m.weight, min_used) || !ge(report.energy, cfg.min_energy) {
                 Step::Fail(NoMotion::Blank)
-            } else if !ge(rc, cfg.min_rcond) {
+            } else if !conditioned {
                 Step::Fail(NoMotion::IllConditioned)
             } else if !ge(
                 cfg.max_uncertainty * (1u32 << k) as f32 * if it == 0 { 4.0 } else { 1.0 },
@@ -1390,6 +1393,9 @@ fn estimate_with<F: FnMut(FlowPhase)>(
             }
         }
         probe(FlowPhase::Level(k as u8));
+    }
+    if let Some(n) = last_system {
+        report.rcond = solve::rcond(&n);
     }
     let last = match last {
         // the last system must pin the motion down (a first solve may pass at 4×)

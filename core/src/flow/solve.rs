@@ -114,6 +114,82 @@ pub fn rcond(n: &[[f32; 6]; 6]) -> f32 {
     }
 }
 
+/// Whether [`rcond`]`(n) >= min`, the solver's conditioning gate, without the
+/// eigenvalues when a cheaper test proves it (about 1/30 of the work of `rcond`);
+/// otherwise `rcond(n) >= min` itself. The two answers are the same, by this argument.
+///
+/// Let Ñ be the equilibrated matrix exactly as `rcond` forms it (unit diagonal, so
+/// λmax(Ñ) ≥ 1) and G its largest absolute row sum, an upper bound of λmax(Ñ). The
+/// test factors Ñ − μI, μ = (min + 10⁻⁴)·G·(1 + 10⁻³), as L·D·Lᵀ in f32 and passes only
+/// if every pivot of D exceeds 10⁻⁵·G. A factorisation completed in floating point is
+/// the exact one of Ñ − μI + E with ‖E‖₂ ≤ 6·γ₇·G < 3·10⁻⁶·G (Higham, *Accuracy and
+/// Stability of Numerical Algorithms*, thm. 10.3, n = 6, u = 2⁻²⁴), and a positive
+/// definite one of a perturbed matrix bounds λmin(Ñ) ≥ μ − ‖E‖₂ > min·G + 9.7·10⁻⁵·G.
+/// Cyclic Jacobi's computed eigenvalues are within about 10⁻⁶·G of the exact ones
+/// (Higham ch. 8; its 8 sweeps are more than f32 needs on a 6×6), so the λmin/λmax
+/// that `rcond` returns is above min + 9·10⁻⁵ − 6·10⁻⁶·min: the gate passes in both.
+/// Non-finite entries, a non-positive diagonal or an inconclusive factorisation fall
+/// back to `rcond`. The test `rcond_gate_agrees_with_rcond` checks the two on matrices
+/// at and around the threshold.
+pub fn rcond_at_least(n: &[[f32; 6]; 6], min: f32) -> bool {
+    proves_rcond_at_least(n, min) || rcond(n) >= min
+}
+
+/// The proof of [`rcond_at_least`]: `true` only when Ñ − μI factors with pivots above
+/// the margin.
+fn proves_rcond_at_least(n: &[[f32; 6]; 6], min: f32) -> bool {
+    if !min.is_finite() {
+        return false;
+    }
+    let mut dinv = [0f32; 6];
+    for i in 0..6 {
+        let d = n[i][i];
+        if !d.is_finite() || d <= 0.0 {
+            return false;
+        }
+        dinv[i] = 1.0 / math::sqrt(d);
+    }
+    // Ñ, the same products as `rcond`'s, and G
+    let mut a = [[0f32; 6]; 6];
+    let mut g = 0f32;
+    for i in 0..6 {
+        let mut row = 0f32;
+        for j in 0..6 {
+            a[i][j] = n[i][j] * dinv[i] * dinv[j];
+            row += math::abs(a[i][j]);
+        }
+        if !row.is_finite() {
+            return false;
+        }
+        g = g.max(row);
+    }
+    // G computed with rounding: 10⁻⁵ of slack makes it an upper bound still
+    let g = g * (1.0 + 1e-5);
+    let mu = (min.max(0.0) + 1e-4) * g * (1.0 + 1e-3);
+    let tol = 1e-5 * g;
+    // L·D·Lᵀ of Ñ − μI, L unit lower triangular (in `a`'s lower half), D in `d`
+    let mut d = [0f32; 6];
+    for k in 0..6 {
+        let mut dk = a[k][k] - mu;
+        for j in 0..k {
+            dk -= a[k][j] * a[k][j] * d[j];
+        }
+        // NaN fails this too
+        if dk.partial_cmp(&tol) != Some(core::cmp::Ordering::Greater) {
+            return false;
+        }
+        d[k] = dk;
+        for i in k + 1..6 {
+            let mut v = a[i][k];
+            for j in 0..k {
+                v -= a[i][j] * a[k][j] * d[j];
+            }
+            a[i][k] = v / dk;
+        }
+    }
+    true
+}
+
 /// Eigenvalues of a symmetric 6×6 matrix by cyclic Jacobi rotations (8 sweeps).
 pub fn jacobi_eigenvalues(mut a: [[f32; 6]; 6]) -> [f32; 6] {
     for _ in 0..8 {
@@ -215,6 +291,83 @@ mod tests {
         for (i, e) in ev.iter().enumerate() {
             assert!(math::abs(e - (i + 1) as f32) < 1e-4, "{ev:?}");
         }
+    }
+
+    #[test]
+    fn rcond_gate_agrees_with_rcond() {
+        // symmetric positive (semi)definite 6×6 matrices Q·diag(λ)·Qᵀ with column scales
+        // over six decades, λmin/λmax from 0 to 1 and crowded near the gate's 10⁻³: the
+        // gate and `rcond(n) >= min` agree on every one, and the proof decides most
+        let mut s = 12345u32;
+        let mut rnd = || {
+            s = s.wrapping_mul(1103515245).wrapping_add(12345);
+            (s >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let (mut proved, mut total) = (0, 0);
+        for case in 0..4000 {
+            // a random orthogonal Q from Gram–Schmidt
+            let mut q = [[0f32; 6]; 6];
+            for i in 0..6 {
+                for v in q[i].iter_mut() {
+                    *v = rnd() - 0.5;
+                }
+                for j in 0..i {
+                    let dot: f32 = (0..6).map(|k| q[i][k] * q[j][k]).sum();
+                    for k in 0..6 {
+                        q[i][k] -= dot * q[j][k];
+                    }
+                }
+                let norm = math::sqrt((0..6).map(|k| q[i][k] * q[i][k]).sum::<f32>());
+                for v in q[i].iter_mut() {
+                    *v /= norm;
+                }
+            }
+            let target = match case % 4 {
+                0 => rnd(),
+                1 => 1e-3 * (0.5 + rnd()),
+                2 => 1e-3 * (0.99 + 0.02 * rnd()),
+                _ => 1e-6 * rnd(),
+            };
+            let mut lam = [0f32; 6];
+            for (i, l) in lam.iter_mut().enumerate() {
+                *l = target
+                    + (1.0 - target)
+                        * if i == 0 {
+                            0.0
+                        } else if i == 5 {
+                            1.0
+                        } else {
+                            rnd()
+                        };
+            }
+            let scale: [f32; 6] = core::array::from_fn(|_| math::exp(6.0 * (rnd() - 0.5)));
+            let mut n = [[0f32; 6]; 6];
+            for i in 0..6 {
+                for j in 0..6 {
+                    let v: f32 = (0..6).map(|k| q[k][i] * lam[k] * q[k][j]).sum();
+                    n[i][j] = v * scale[i] * scale[j];
+                }
+            }
+            for min in [0.0, 1e-3, 0.01, 0.3] {
+                let rc = rcond(&n);
+                assert_eq!(rcond_at_least(&n, min), rc >= min, "case {case}, min {min}");
+                // a comfortable margin (the bound uses G ≤ 6 for λmax): proved
+                if rc >= 6.0 * (min + 1e-3) {
+                    proved += proves_rcond_at_least(&n, min) as u32;
+                    total += 1;
+                }
+            }
+        }
+        // the shortcut is taken for every comfortably conditioned system
+        assert!(total > 1000 && proved == total, "{proved} of {total}");
+        // and never for a failing one, nor for non-finite or singular input
+        let mut bad = [[0f32; 6]; 6];
+        assert!(!proves_rcond_at_least(&bad, 0.0));
+        for (i, row) in bad.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        bad[2][3] = f32::NAN;
+        assert!(!proves_rcond_at_least(&bad, 1e-3));
     }
 
     #[test]
