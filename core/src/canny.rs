@@ -432,9 +432,15 @@ fn as_i16(v: &mut [u32]) -> &mut [i16] {
     unsafe { core::slice::from_raw_parts_mut(v.as_mut_ptr().cast::<i16>(), n) }
 }
 
-/// Lanes of the integer passes' blocks (one SSE2 register of i16; the accumulators
-/// stay in registers through all the taps).
-const LANES: usize = 8;
+/// Lanes of the integer vertical pass's blocks: one register of i16, SSE2's 8 or, on
+/// an AVX2 build (the x86-64-v3 host build, .cargo/config.toml), AVX2's 16; the
+/// accumulators stay in registers through all the taps. Integer sums: the same values
+/// for every lane count.
+const LANES: usize = if cfg!(all(target_arch = "x86_64", target_feature = "avx2")) {
+    16
+} else {
+    8
+};
 /// i16 of a vertical block's window: 2·[`R_MAX`] + 1 rows of [`LANES`] columns.
 #[cfg(target_arch = "x86_64")]
 const VWIN: usize = (2 * R_MAX + 1) * LANES;
@@ -455,7 +461,7 @@ fn blocks(n: usize) -> impl Iterator<Item = usize> {
 /// (q[d], q[d + 1])), summed in i32: exact (sums ≤ 255·2ˢ), so the same integers as
 /// [`vertical_rows`]. `win[c0 ± d·st ..][..LANES]` are tap d's samples; R (a
 /// compile-time radius ≥ r, the taps beyond r being 0) fixes every offset.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(target_feature = "avx2")))]
 #[allow(unsafe_code)]
 #[inline(always)]
 fn block_sse2<const R: usize, const N: usize>(
@@ -508,6 +514,76 @@ fn block_sse2<const R: usize, const N: usize>(
     unsafe {
         _mm_storeu_si128(o0.as_mut_ptr().cast(), lo);
         _mm_storeu_si128(o1.as_mut_ptr().cast(), hi);
+    }
+    out
+}
+
+/// [`block_sse2`] on AVX2: sixteen columns per `vpmaddwd`, the same exact i32 sums.
+/// AVX2's unpacks interleave within each 128-bit half, so the products come out as
+/// columns 0–3 and 8–11 (`lo`) and 4–7 and 12–15 (`hi`), and two cross-half permutes
+/// put them back in column order.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[allow(unsafe_code)]
+#[inline(always)]
+fn block_sse2<const R: usize, const N: usize>(
+    q: &[i16; R_MAX + 1],
+    win: &[i16; N],
+    c0: usize,
+    st: usize,
+) -> [i32; LANES] {
+    use core::arch::x86_64::{
+        __m256i, _mm256_add_epi16, _mm256_add_epi32, _mm256_loadu_si256, _mm256_madd_epi16,
+        _mm256_permute2x128_si256, _mm256_set1_epi32, _mm256_setzero_si256, _mm256_storeu_si256,
+        _mm256_unpackhi_epi16, _mm256_unpacklo_epi16,
+    };
+    // SAFETY (every block below): this function is compiled only when the build
+    // enables AVX2 (`target_feature = "avx2"`, which `snowline` checks at start-up
+    // with `is_x86_feature_detected!`), the AVX2 intrinsics' one precondition; the
+    // loads and stores are unaligned ones on slices of exactly their 32 bytes, as
+    // each says.
+    let ld = |o: usize| -> __m256i {
+        match win.get(o..o + LANES) {
+            // `s` holds LANES = 16 i16, the 32 bytes `_mm256_loadu_si256` reads
+            Some(s) => unsafe { _mm256_loadu_si256(s.as_ptr().cast()) },
+            None => unsafe { _mm256_setzero_si256() },
+        }
+    };
+    // tap d's samples, folded (d ≤ R ≤ R_MAX and c0 = R_MAX·st, so c0 − d·st ≥ 0)
+    let fold = |d: usize| -> __m256i {
+        if d == 0 {
+            ld(c0)
+        } else if d <= R {
+            unsafe { _mm256_add_epi16(ld(c0 - d * st), ld(c0 + d * st)) }
+        } else {
+            unsafe { _mm256_setzero_si256() }
+        }
+    };
+    let tap = |d: usize| q.get(d).copied().unwrap_or(0) as u16 as u32;
+    let (mut lo, mut hi) = unsafe { (_mm256_setzero_si256(), _mm256_setzero_si256()) };
+    let mut d = 0;
+    while d <= R {
+        let (a, b) = (fold(d), fold(d + 1));
+        let qp = (tap(d) | (tap(d + 1) << 16)) as i32;
+        unsafe {
+            let qp = _mm256_set1_epi32(qp);
+            lo = _mm256_add_epi32(lo, _mm256_madd_epi16(_mm256_unpacklo_epi16(a, b), qp));
+            hi = _mm256_add_epi32(hi, _mm256_madd_epi16(_mm256_unpackhi_epi16(a, b), qp));
+        }
+        d += 2;
+    }
+    let mut out = [0i32; LANES];
+    let (o0, o1) = out.split_at_mut(LANES / 2);
+    // `o0` and `o1` hold 8 i32 each, the 32 bytes each store writes: columns 0–7
+    // (the low halves of `lo` and `hi`) and 8–15 (their high halves)
+    unsafe {
+        _mm256_storeu_si256(
+            o0.as_mut_ptr().cast(),
+            _mm256_permute2x128_si256(lo, hi, 0x20),
+        );
+        _mm256_storeu_si256(
+            o1.as_mut_ptr().cast(),
+            _mm256_permute2x128_si256(lo, hi, 0x31),
+        );
     }
     out
 }
@@ -2461,8 +2537,13 @@ mod tests {
             (W, H, 3.0f32),
             (W - 3, H - 5, 2.5),
             (9, H, 4.9),
+            (17, H, 4.9),
             (W, 7, 1.0),
         ] {
+            // `smooth` takes the vector pass from one block's width on
+            if w < LANES {
+                continue;
+            }
             let img = &img[..w * h];
             let (k, r) = kernel(sigma);
             let sv = qbits(&k, r, h);
