@@ -12,9 +12,10 @@
 //! frames hold. `lk::pass_blocks` solves the selected blocks.
 //!
 //! Cost: one pass over level 1 (vectorised: `i16` differences, `i16 × i16 → i32`
-//! squares, a taint mask instead of a branch) and a sort of the block scores (132
-//! blocks at 340x185; level 1's selection, scored on level 2, has 36): 0.39 M
-//! instructions per estimate for both on x86-64 (0.74 M before the vectorisation).
+//! squares, a taint mask instead of a branch) and the selection of the k-th largest
+//! block score (132 blocks at 340x185; level 1's selection, scored on level 2, has 36):
+//! 0.39 M instructions per estimate for both on x86-64 with a full sort of the scores
+//! (0.74 M before the vectorisation), less since session 14's O(n) selection.
 
 use super::lk::BLOCK_ROWS;
 use super::pyramid::{TAINT, VALUE_MASK};
@@ -117,9 +118,10 @@ pub fn select<'a>(
     // at it in scan order until the budget is spent
     let f = crate::math::clamp(fraction, 0.0, 1.0);
     let k = ((f * nb as f32) as usize + 1).clamp(1, nb);
+    // the k-th largest value, the one a full sort puts at nb − k (an O(nb) selection)
     sorted.copy_from_slice(scores);
-    sorted.sort_unstable();
-    let thr = sorted[nb - k].max(1);
+    let (_, &mut kth, _) = sorted.select_nth_unstable(nb - k);
+    let thr = kth.max(1);
     let mut taken = 0;
     for pass in 0..2 {
         for (i, &s) in scores.iter().enumerate() {
