@@ -247,7 +247,9 @@ pub const fn scratch_words(w: usize, h: usize) -> usize {
     let half = n.div_ceil(2);
     let ring = (R_MAX + 1) * w;
     let row = w + 2 * R_MAX;
-    let grad = 5 * w + 512;
+    // the gradient's rows, then its HIST_COPIES exponent histograms (later the
+    // threshold's two, which fit in them)
+    let grad = 5 * w + HIST_COPIES * 256;
     let b = if ring > row { ring } else { row };
     let b = if grad > b { grad } else { b };
     let sm = smooth_words(w, h);
@@ -1165,8 +1167,45 @@ fn magnitudes(
     // positive f32 order like their bits
     *max_bits = row.iter().fold(*max_bits, |m, &o| m.max(o & !WMASK));
     if let Some(hist) = hist {
+        count_exponents(row, hist);
+    }
+}
+
+/// Copies of the exponent histogram the full-resolution gradient counts into (see
+/// [`canny`]).
+const HIST_COPIES: usize = 4;
+
+/// Adds each word's f32 exponent byte to `hist`: 256 bins, or [`HIST_COPIES`] copies of
+/// 256 when `hist` holds them, pixel i of each group of four counted in copy i.
+#[inline(always)]
+fn count_exponents(row: &[u32], hist: &mut [u32]) {
+    let bin = |o: u32| (o >> 23) as usize & 0xFF;
+    if hist.len() >= HIST_COPIES * 256 {
+        let (h0, rest) = hist.split_at_mut(256);
+        let (h1, rest) = rest.split_at_mut(256);
+        let (h2, h3) = rest.split_at_mut(256);
+        let mut quads = row.chunks_exact(HIST_COPIES);
+        for q in quads.by_ref() {
+            if let (Some(a), Some(b), Some(c), Some(d)) = (
+                h0.get_mut(bin(q[0])),
+                h1.get_mut(bin(q[1])),
+                h2.get_mut(bin(q[2])),
+                h3.get_mut(bin(q[3])),
+            ) {
+                *a += 1;
+                *b += 1;
+                *c += 1;
+                *d += 1;
+            }
+        }
+        for &o in quads.remainder() {
+            if let Some(c) = h0.get_mut(bin(o)) {
+                *c += 1;
+            }
+        }
+    } else {
         for &o in row.iter() {
-            if let Some(c) = hist.get_mut((o >> 23) as usize & 0xFF) {
+            if let Some(c) = hist.get_mut(bin(o)) {
                 *c += 1;
             }
         }
@@ -2309,6 +2348,25 @@ pub fn canny_probed<F: FnMut(CannyPhase)>(
     // 2. gradient magnitudes (f32, in place of the smoothed image) and sector bytes
     // region b: ring, gx, gy and NMS rows (5·w words), then the two 256-bin histograms
     let (b, hists) = b.split_at_mut((5 * w).min(b.len()));
+    // the exponent counts in HIST_COPIES interleaved copies where the scratch has room
+    // (scratch_words allows for it), added into the first after the gradient: the same
+    // counts, without each pixel's increment waiting for the one before when
+    // neighbours share a bin (most do: a dark frame's zero magnitudes)
+    let copies = if hists.len() >= HIST_COPIES * 256 && !cfg!(target_arch = "arm") {
+        HIST_COPIES
+    } else {
+        1
+    };
+    let counts = hists.get_mut(..copies * 256).unwrap_or(&mut []);
+    counts.iter_mut().for_each(|c| *c = 0);
+    let max_magnitude = gradient(a, b, edges, w, h, params.auto.then_some(&mut *counts));
+    let (hist, more) = counts.split_at_mut(256.min(counts.len()));
+    for copy in more.chunks_exact(256) {
+        for (c, &v) in hist.iter_mut().zip(copy) {
+            *c += v;
+        }
+    }
+    probe(CannyPhase::Gradient);
     let (hist, h2) = hists.split_at_mut(256.min(hists.len()));
     // 256 bins and, where the scratch has room (it has at any size scratch_words
     // allows for), the sinks
@@ -2316,9 +2374,6 @@ pub fn canny_probed<F: FnMut(CannyPhase)>(
         l if l >= 256 => h2.get_mut(..l.min(256 + SINKS)).unwrap_or(&mut []),
         _ => &mut [],
     };
-    hist.iter_mut().for_each(|c| *c = 0);
-    let max_magnitude = gradient(a, b, edges, w, h, params.auto.then_some(&mut *hist));
-    probe(CannyPhase::Gradient);
     let mags: &[u32] = a;
     // 3. thresholds
     let (low, high) = if params.auto {
