@@ -840,9 +840,20 @@ struct Band<'a> {
     top: usize,
     /// Bit d set when θ bin `t` is in the window of direction bin d ([`Geom::in_window`]).
     dirs: u64,
-    /// Slack of [`Band::cross_range`] (px).
-    slack: f32,
+    /// The band's two edges less and plus the slack, and their step, in fixed point
+    /// of [`FIX`] fraction bits: [`Band::cross_range`]'s integer form (not on the
+    /// Cortex-M7, which keeps the float form).
+    #[cfg(not(target_arch = "arm"))]
+    lo0: i64,
+    #[cfg(not(target_arch = "arm"))]
+    hi0: i64,
+    #[cfg(not(target_arch = "arm"))]
+    dfix: i64,
 }
+
+/// Fraction bits of [`Band`]'s fixed-point band edges.
+#[cfg(not(target_arch = "arm"))]
+const FIX: u32 = 24;
 
 /// Pixels of a band step tested as one word ([`Band::step_word`]): the
 /// cross range of a 3 px ρ bin is at most ⌈3·√2 + 2·[`SLACK`]⌉ + 1 = 6 px wide.
@@ -878,7 +889,49 @@ impl<'a> Band<'a> {
             dirs: (0..canny::DIR_BINS as u8)
                 .filter(|&d| g.in_window(d, t))
                 .fold(0u64, |m, d| m | (1u64 << (d & 63))),
-            slack: SLACK,
+            #[cfg(not(target_arch = "arm"))]
+            lo0: 0,
+            #[cfg(not(target_arch = "arm"))]
+            hi0: 0,
+            #[cfg(not(target_arch = "arm"))]
+            dfix: 0,
+        }
+        .with_slack(SLACK)
+    }
+
+    /// The band with `slack` px each side, its fixed-point edges set from the float
+    /// ones: lo0 = ⌊(min(a0, b0) − slack − 2⁻¹⁰)·2²⁴⌋, hi0 likewise above, the step
+    /// da·2²⁴ rounded. Against the float edges at step s the fixed ones are off by at
+    /// most 2⁻²⁴ + s·2⁻²⁵ px (below 10⁻⁴ px for s < 2¹⁵) in the widening direction
+    /// less the 2⁻¹⁰ px added, so each step's range holds the float range's members:
+    /// a member lies at least `SLACK` − 0.02 px inside the float edges (see
+    /// [`Band::cross_range`]).
+    #[cfg(target_arch = "arm")]
+    fn with_slack(self, _slack: f32) -> Self {
+        // the Cortex-M7 walks with the float ranges (and has no f64 hardware)
+        self
+    }
+
+    /// (See the Cortex-M7's version above.)
+    #[cfg(not(target_arch = "arm"))]
+    fn with_slack(self, slack: f32) -> Self {
+        let scale = (1u64 << FIX) as f64;
+        let pad = 1.0 / 1024.0;
+        let (a, b) = (self.a0 as f64, self.b0 as f64);
+        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+        let fix = |v: f64| -> i64 {
+            // NaN (a degenerate band) to 0; the edges are within ±2^17 px
+            if v.is_finite() {
+                math::floor_f64(v * scale) as i64
+            } else {
+                0
+            }
+        };
+        Self {
+            lo0: fix(lo - slack as f64 - pad),
+            hi0: fix(hi + slack as f64 + pad) + 1,
+            dfix: fix(self.da as f64 + 0.5 / scale),
+            ..self
         }
     }
 }
@@ -965,8 +1018,38 @@ impl Band<'_> {
     /// coordinate `s`, with [`SLACK`] px of slack each side (membership is decided
     /// exactly by `member`; the slack only has to cover the difference between the
     /// float band edges and the fixed-point ρ bins, under 0.02 px).
-    #[inline]
+    #[inline(always)]
     fn cross_range(&self, s: usize) -> (usize, usize) {
+        // the Cortex-M7 multiplies 64-bit integers in several instructions: it keeps
+        // the float form (0.44 M instructions a frame less)
+        #[cfg(target_arch = "arm")]
+        {
+            self.cross_range_f32(s)
+        }
+        #[cfg(not(target_arch = "arm"))]
+        self.cross_range_fixed(s)
+    }
+
+    /// [`Band::cross_range`] in fixed point.
+    #[cfg(not(target_arch = "arm"))]
+    #[inline]
+    fn cross_range_fixed(&self, s: usize) -> (usize, usize) {
+        // in fixed point (`with_slack`): an integer multiply-add and a shift per edge
+        // instead of float arithmetic and conversions; the range only filters the
+        // pixels `member` then decides exactly, so a range holding the float one's
+        // members gives the same members in the same order
+        let st = s as i64;
+        let top = self.top as i64;
+        let from = ((self.lo0 + st * self.dfix) >> FIX).clamp(0, top) as usize;
+        let to = ((self.hi0 + st * self.dfix) >> FIX).clamp(0, top) as usize;
+        (from, to)
+    }
+
+    /// [`Band::cross_range`] in floats with [`SLACK`] (the Cortex-M7's form, and the
+    /// reference of the test that the fixed-point ranges hold the same members).
+    #[cfg_attr(not(any(target_arch = "arm", test)), allow(dead_code))]
+    #[inline(always)]
+    fn cross_range_f32(&self, s: usize) -> (usize, usize) {
         let s = s as f32;
         let a = self.a0 + s * self.da;
         let b = self.b0 + s * self.da;
@@ -975,10 +1058,10 @@ impl Band<'_> {
         // NaN, which `trunc_i32` sends to i32::MIN) to 0 and floor the rest, then the
         // top is clamped in integers. |a|, |b| < 2^17 (|da| ≤ 1 along the major axis,
         // which has |denominator| ≥ ½√2, and s < 2^15), well inside `trunc_i32`'s range,
-        // where it is the cast; one instruction on x86-64 instead of the cast's fix-ups
+        // where it is the cast; one instruction instead of the cast's fix-ups
         let top = self.top;
-        let from = (math::trunc_i32(a - self.slack).max(0) as usize).min(top);
-        let to = (math::trunc_i32(b + self.slack).max(0) as usize).min(top);
+        let from = (math::trunc_i32(a - SLACK).max(0) as usize).min(top);
+        let to = (math::trunc_i32(b + SLACK).max(0) as usize).min(top);
         (from, to)
     }
 
@@ -1713,13 +1796,17 @@ mod tests {
         );
     }
 
-    /// (count, index sum) of the band's members found by walking with `slack`.
-    fn walk(band: &Band, edges: &[u8], slack: f32) -> (u32, u64) {
-        let b = Band { slack, ..*band };
+    /// (count, index sum) of the band's members found by walking with `slack`, or, with
+    /// `None`, by testing every pixel of each step.
+    fn walk(band: &Band, edges: &[u8], slack: Option<f32>) -> (u32, u64) {
+        let b = band.with_slack(slack.unwrap_or(SLACK));
         let (mut n, mut sum) = (0u32, 0u64);
         let major = if b.along_x() { b.w } else { b.h };
         for s in 0..major {
-            let (from, to) = b.cross_range(s);
+            let (from, to) = match slack {
+                Some(_) => b.cross_range(s),
+                None => (0, b.top),
+            };
             for m in from..=to {
                 let (x, y) = if b.along_x() { (s, m) } else { (m, s) };
                 let i = y * b.w + x;
@@ -1833,9 +1920,25 @@ mod tests {
             for r in (0..n_rho).step_by(3) {
                 let (ct, st) = g.cos_sin(t);
                 let band = Band::new(&g, t, r, ct, st, W, H);
-                let tight = walk(&band, &edges, SLACK);
-                assert_eq!(tight, walk(&band, &edges, 2.0), "θ bin {t}, ρ bin {r}");
+                let tight = walk(&band, &edges, Some(SLACK));
+                assert_eq!(
+                    tight,
+                    walk(&band, &edges, Some(2.0)),
+                    "θ bin {t}, ρ bin {r}"
+                );
+                assert_eq!(tight, walk(&band, &edges, None), "θ bin {t}, ρ bin {r}");
                 total += tight.0;
+                // the fixed-point ranges are the float ones give or take a pixel at an
+                // edge, and stay one step word wide
+                let major = if band.along_x() { W } else { H };
+                for s in 0..major {
+                    let ((f, e), (ff, ef)) = (band.cross_range(s), band.cross_range_f32(s));
+                    assert!(
+                        f.abs_diff(ff) <= 1 && e.abs_diff(ef) <= 1,
+                        "θ {t} ρ {r} s {s}"
+                    );
+                    assert!(e + 1 - f <= STEP_SPAN, "θ {t} ρ {r} s {s}: {f}..={e}");
+                }
             }
         }
         assert!(total > 10_000, "{total}");

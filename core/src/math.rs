@@ -157,6 +157,12 @@ pub fn floor(x: f32) -> f32 {
     libm::floorf(x)
 }
 
+/// Largest integer ≤ x, in f64.
+#[inline]
+pub fn floor_f64(x: f64) -> f64 {
+    libm::floor(x)
+}
+
 /// Smallest integer ≥ x.
 #[inline]
 pub fn ceil(x: f32) -> f32 {
