@@ -443,6 +443,11 @@ const LANES: usize = if cfg!(all(target_arch = "x86_64", target_feature = "avx2"
 } else {
     8
 };
+/// The vertical pass's block of [`LANES`] columns for this build.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+use block_avx2 as block;
+#[cfg(all(target_arch = "x86_64", not(target_feature = "avx2")))]
+use block_sse2 as block;
 /// i16 of a vertical block's window: 2·[`R_MAX`] + 1 rows of [`LANES`] columns.
 #[cfg(target_arch = "x86_64")]
 const VWIN: usize = (2 * R_MAX + 1) * LANES;
@@ -520,14 +525,15 @@ fn block_sse2<const R: usize, const N: usize>(
     out
 }
 
-/// [`block_sse2`] on AVX2: sixteen columns per `vpmaddwd`, the same exact i32 sums.
-/// AVX2's unpacks interleave within each 128-bit half, so the products come out as
-/// columns 0–3 and 8–11 (`lo`) and 4–7 and 12–15 (`hi`), and two cross-half permutes
-/// put them back in column order.
+/// [`block_sse2`] on AVX2: sixteen columns per `vpmaddwd`, the same exact i32 sums
+/// and the same steps, intrinsic for intrinsic, but for the last: AVX2's unpacks
+/// interleave within each 128-bit half, so the products come out as columns 0–3 and
+/// 8–11 (`lo`) and 4–7 and 12–15 (`hi`), and two cross-half permutes put them back in
+/// column order.
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 #[allow(unsafe_code)]
 #[inline(always)]
-fn block_sse2<const R: usize, const N: usize>(
+fn block_avx2<const R: usize, const N: usize>(
     q: &[i16; R_MAX + 1],
     win: &[i16; N],
     c0: usize,
@@ -596,7 +602,8 @@ fn block_sse2<const R: usize, const N: usize>(
 /// The vertical pass is in integers: taps of s_v fraction bits (15–17 for σ ≤ 4.9; the
 /// border rows' taps renormalised, [`qtaps`]) on the u8 rows, symmetric pairs folded,
 /// i16 × i16 products summed exactly in i32 (on x86-64 two taps per `pmaddwd` over
-/// strips of [`LANES`] columns, [`block_sse2`]; elsewhere [`vertical_rows`], the same
+/// strips of [`LANES`] columns, [`block_sse2`] or on AVX2 `block_avx2`; elsewhere
+/// [`vertical_rows`], the same
 /// sums), each sum times 2^−s_v into f32. The horizontal pass is the f32 one of
 /// before ([`horizontal_f32`]). Against the exact smoothing with the float kernel the
 /// error is at most [`smooth_error_bound`].
@@ -700,7 +707,7 @@ fn vertical_sse2<const R: usize>(
             ) else {
                 return;
             };
-            let acc = block_sse2::<R, VWIN>(q, win, R_MAX * LANES, LANES);
+            let acc = block::<R, VWIN>(q, win, R_MAX * LANES, LANES);
             if let Some(o) = row.get_mut(x0..x0 + LANES) {
                 for (o, &v) in o.iter_mut().zip(acc.iter()) {
                     *o = (v as f32 * vscale).to_bits();
@@ -1176,35 +1183,28 @@ fn magnitudes(
 const HIST_COPIES: usize = 4;
 
 /// Adds each word's f32 exponent byte to `hist`: 256 bins, or [`HIST_COPIES`] copies of
-/// 256 when `hist` holds them, pixel i of each group of four counted in copy i.
+/// 256 when `hist` holds them, word i of each group of [`HIST_COPIES`] counted in copy i
+/// (the tail in copy 0).
 #[inline(always)]
 fn count_exponents(row: &[u32], hist: &mut [u32]) {
     let bin = |o: u32| (o >> 23) as usize & 0xFF;
-    if hist.len() >= HIST_COPIES * 256 {
-        let (h0, rest) = hist.split_at_mut(256);
-        let (h1, rest) = rest.split_at_mut(256);
-        let (h2, h3) = rest.split_at_mut(256);
-        let mut quads = row.chunks_exact(HIST_COPIES);
-        for q in quads.by_ref() {
-            if let (Some(a), Some(b), Some(c), Some(d)) = (
-                h0.get_mut(bin(q[0])),
-                h1.get_mut(bin(q[1])),
-                h2.get_mut(bin(q[2])),
-                h3.get_mut(bin(q[3])),
-            ) {
-                *a += 1;
-                *b += 1;
-                *c += 1;
-                *d += 1;
+    if let Some(h) = hist
+        .get_mut(..HIST_COPIES * 256)
+        .and_then(|h| <&mut [u32; HIST_COPIES * 256]>::try_from(h).ok())
+    {
+        let mut groups = row.chunks_exact(HIST_COPIES);
+        for g in groups.by_ref() {
+            for (j, &o) in g.iter().enumerate() {
+                if let Some(c) = h.get_mut(j * 256 + bin(o)) {
+                    *c += 1;
+                }
             }
         }
-        for &o in quads.remainder() {
-            if let Some(c) = h0.get_mut(bin(o)) {
-                *c += 1;
-            }
+        for &o in groups.remainder() {
+            h[bin(o)] += 1;
         }
     } else {
-        for &o in row.iter() {
+        for &o in row {
             if let Some(c) = hist.get_mut(bin(o)) {
                 *c += 1;
             }
@@ -2346,7 +2346,8 @@ pub fn canny_probed<F: FnMut(CannyPhase)>(
     smooth(img, w, h, sigma, a, b);
     probe(CannyPhase::Smoothed);
     // 2. gradient magnitudes (f32, in place of the smoothed image) and sector bytes
-    // region b: ring, gx, gy and NMS rows (5·w words), then the two 256-bin histograms
+    // region b: ring, gx, gy and NMS rows (5·w words), then the gradient's
+    // HIST_COPIES exponent histograms, later the thresholds' two 256-bin ones
     let (b, hists) = b.split_at_mut((5 * w).min(b.len()));
     // the exponent counts in HIST_COPIES interleaved copies where the scratch has room
     // (scratch_words allows for it), added into the first after the gradient: the same
@@ -2360,9 +2361,9 @@ pub fn canny_probed<F: FnMut(CannyPhase)>(
     let counts = hists.get_mut(..copies * 256).unwrap_or(&mut []);
     counts.iter_mut().for_each(|c| *c = 0);
     let max_magnitude = gradient(a, b, edges, w, h, params.auto.then_some(&mut *counts));
-    let (hist, more) = counts.split_at_mut(256.min(counts.len()));
+    let (first, more) = counts.split_at_mut(256.min(counts.len()));
     for copy in more.chunks_exact(256) {
-        for (c, &v) in hist.iter_mut().zip(copy) {
+        for (c, &v) in first.iter_mut().zip(copy) {
             *c += v;
         }
     }

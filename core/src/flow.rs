@@ -1336,9 +1336,7 @@ fn estimate_with<F: FnMut(FlowPhase)>(
                 _ => lk::pass(pl, lw, lh, warp, &fr, inv_c2, tainted, ring),
             };
             let (n, rhs) = m.normal_equations();
-            // the gate without the eigenvalues where it can (the same answer,
-            // `solve::rcond_at_least`); the report's figure is the last system's, below
-            let conditioned = solve::rcond_at_least(&n, cfg.min_rcond);
+            // the report's conditioning figure is the last system's (after the levels)
             last_system = Some(n);
             report.uncertainty = (1u32 << k) as f32
                 * solve::corner_sigma(&n, lw as f32 / fr.norm, lh as f32 / fr.norm)
@@ -1352,7 +1350,8 @@ fn estimate_with<F: FnMut(FlowPhase)>(
             };
             last = if !ge(m.weight, min_used) || !ge(report.energy, cfg.min_energy) {
                 Step::Fail(NoMotion::Blank)
-            } else if !conditioned {
+            } else if !solve::rcond_at_least(&n, cfg.min_rcond) {
+                // the gate without the eigenvalues where it can (the same answer)
                 Step::Fail(NoMotion::IllConditioned)
             } else if !ge(
                 cfg.max_uncertainty * (1u32 << k) as f32 * if it == 0 { 4.0 } else { 1.0 },

@@ -840,20 +840,56 @@ struct Band<'a> {
     top: usize,
     /// Bit d set when θ bin `t` is in the window of direction bin d ([`Geom::in_window`]).
     dirs: u64,
-    /// The band's two edges less and plus the slack, and their step, in fixed point
-    /// of [`FIX`] fraction bits: [`Band::cross_range`]'s integer form (not on the
-    /// Cortex-M7, which keeps the float form).
+    /// [`Band::cross_range`]'s integer form (not on the Cortex-M7, which keeps the
+    /// float form).
     #[cfg(not(target_arch = "arm"))]
-    lo0: i64,
-    #[cfg(not(target_arch = "arm"))]
-    hi0: i64,
-    #[cfg(not(target_arch = "arm"))]
-    dfix: i64,
+    fixed: FixedEdges,
 }
 
-/// Fraction bits of [`Band`]'s fixed-point band edges.
+/// A band's two edges less and plus [`SLACK`], and their step per major-axis pixel, in
+/// fixed point of [`FIX`] fraction bits.
+#[cfg(not(target_arch = "arm"))]
+#[derive(Clone, Copy)]
+struct FixedEdges {
+    lo0: i64,
+    hi0: i64,
+    step: i64,
+}
+
+/// Fraction bits of [`FixedEdges`].
 #[cfg(not(target_arch = "arm"))]
 const FIX: u32 = 24;
+
+#[cfg(not(target_arch = "arm"))]
+impl FixedEdges {
+    /// The fixed-point form of the float edges a0 + s·da and b0 + s·da: lo0 =
+    /// ⌊(min(a0, b0) − SLACK − 2⁻¹⁰)·2²⁴⌋, hi0 likewise above, the step da·2²⁴
+    /// rounded. Against the float edges at step s the fixed ones are off by at most
+    /// 2⁻²⁴ + s·2⁻²⁵ px (below 10⁻⁴ px for s < 2¹⁵) in the widening direction less
+    /// the 2⁻¹⁰ px added, so each step's range holds the float range's members: a
+    /// member lies at least `SLACK` − 0.02 px inside the float edges (see
+    /// [`Band::cross_range`]).
+    fn of(a0: f32, b0: f32, da: f32) -> Self {
+        let scale = (1u64 << FIX) as f64;
+        let pad = 1.0 / 1024.0;
+        let (a, b) = (a0 as f64, b0 as f64);
+        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+        let fix = |v: f64| -> i64 {
+            // NaN (a degenerate band) to 0; the edges are within ±2^17 px
+            if v.is_finite() {
+                math::floor_f64(v * scale) as i64
+            } else {
+                0
+            }
+        };
+        let slack = SLACK as f64;
+        FixedEdges {
+            lo0: fix(lo - slack - pad),
+            hi0: fix(hi + slack + pad) + 1,
+            step: fix(da as f64 + 0.5 / scale),
+        }
+    }
+}
 
 /// Pixels of a band step tested as one word ([`Band::step_word`]): the
 /// cross range of a 3 px ρ bin is at most ⌈3·√2 + 2·[`SLACK`]⌉ + 1 = 6 px wide.
@@ -874,6 +910,8 @@ impl<'a> Band<'a> {
             (st, ct, g.cy, g.cx, w)
         };
         let da = -cm / denom;
+        let a0 = (lo + c_major * cm) / denom + c_minor;
+        let b0 = (hi + c_major * cm) / denom + c_minor;
         Self {
             g,
             t,
@@ -882,56 +920,15 @@ impl<'a> Band<'a> {
             st,
             w,
             h,
-            a0: (lo + c_major * cm) / denom + c_minor,
-            b0: (hi + c_major * cm) / denom + c_minor,
+            a0,
+            b0,
             da,
             top: extent.saturating_sub(1),
             dirs: (0..canny::DIR_BINS as u8)
                 .filter(|&d| g.in_window(d, t))
                 .fold(0u64, |m, d| m | (1u64 << (d & 63))),
             #[cfg(not(target_arch = "arm"))]
-            lo0: 0,
-            #[cfg(not(target_arch = "arm"))]
-            hi0: 0,
-            #[cfg(not(target_arch = "arm"))]
-            dfix: 0,
-        }
-        .with_slack(SLACK)
-    }
-
-    /// The band with `slack` px each side, its fixed-point edges set from the float
-    /// ones: lo0 = ⌊(min(a0, b0) − slack − 2⁻¹⁰)·2²⁴⌋, hi0 likewise above, the step
-    /// da·2²⁴ rounded. Against the float edges at step s the fixed ones are off by at
-    /// most 2⁻²⁴ + s·2⁻²⁵ px (below 10⁻⁴ px for s < 2¹⁵) in the widening direction
-    /// less the 2⁻¹⁰ px added, so each step's range holds the float range's members:
-    /// a member lies at least `SLACK` − 0.02 px inside the float edges (see
-    /// [`Band::cross_range`]).
-    #[cfg(target_arch = "arm")]
-    fn with_slack(self, _slack: f32) -> Self {
-        // the Cortex-M7 walks with the float ranges (and has no f64 hardware)
-        self
-    }
-
-    /// (See the Cortex-M7's version above.)
-    #[cfg(not(target_arch = "arm"))]
-    fn with_slack(self, slack: f32) -> Self {
-        let scale = (1u64 << FIX) as f64;
-        let pad = 1.0 / 1024.0;
-        let (a, b) = (self.a0 as f64, self.b0 as f64);
-        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
-        let fix = |v: f64| -> i64 {
-            // NaN (a degenerate band) to 0; the edges are within ±2^17 px
-            if v.is_finite() {
-                math::floor_f64(v * scale) as i64
-            } else {
-                0
-            }
-        };
-        Self {
-            lo0: fix(lo - slack as f64 - pad),
-            hi0: fix(hi + slack as f64 + pad) + 1,
-            dfix: fix(self.da as f64 + 0.5 / scale),
-            ..self
+            fixed: FixedEdges::of(a0, b0, da),
         }
     }
 }
@@ -1034,14 +1031,14 @@ impl Band<'_> {
     #[cfg(not(target_arch = "arm"))]
     #[inline]
     fn cross_range_fixed(&self, s: usize) -> (usize, usize) {
-        // in fixed point (`with_slack`): an integer multiply-add and a shift per edge
+        // in fixed point (`FixedEdges`): an integer multiply-add and a shift per edge
         // instead of float arithmetic and conversions; the range only filters the
         // pixels `member` then decides exactly, so a range holding the float one's
         // members gives the same members in the same order
-        let st = s as i64;
+        let (f, st) = (&self.fixed, s as i64);
         let top = self.top as i64;
-        let from = ((self.lo0 + st * self.dfix) >> FIX).clamp(0, top) as usize;
-        let to = ((self.hi0 + st * self.dfix) >> FIX).clamp(0, top) as usize;
+        let from = ((f.lo0 + st * f.step) >> FIX).clamp(0, top) as usize;
+        let to = ((f.hi0 + st * f.step) >> FIX).clamp(0, top) as usize;
         (from, to)
     }
 
@@ -1796,16 +1793,16 @@ mod tests {
         );
     }
 
-    /// (count, index sum) of the band's members found by walking with `slack`, or, with
-    /// `None`, by testing every pixel of each step.
-    fn walk(band: &Band, edges: &[u8], slack: Option<f32>) -> (u32, u64) {
-        let b = band.with_slack(slack.unwrap_or(SLACK));
+    /// (count, index sum) of the band's members found by walking its cross ranges, or,
+    /// with `every_pixel`, by testing every pixel of each step.
+    fn walk(b: &Band, edges: &[u8], every_pixel: bool) -> (u32, u64) {
         let (mut n, mut sum) = (0u32, 0u64);
         let major = if b.along_x() { b.w } else { b.h };
         for s in 0..major {
-            let (from, to) = match slack {
-                Some(_) => b.cross_range(s),
-                None => (0, b.top),
+            let (from, to) = if every_pixel {
+                (0, b.top)
+            } else {
+                b.cross_range(s)
             };
             for m in from..=to {
                 let (x, y) = if b.along_x() { (s, m) } else { (m, s) };
@@ -1900,7 +1897,7 @@ mod tests {
     }
 
     #[test]
-    fn tight_band_walk_finds_the_same_members_as_a_wide_one() {
+    fn band_walk_finds_the_same_members_as_a_scan_of_every_pixel() {
         // every pixel an edge with a random direction: every bin's band is full
         let mut edges = [0u8; W * H];
         let mut rng = 7u32;
@@ -1920,13 +1917,8 @@ mod tests {
             for r in (0..n_rho).step_by(3) {
                 let (ct, st) = g.cos_sin(t);
                 let band = Band::new(&g, t, r, ct, st, W, H);
-                let tight = walk(&band, &edges, Some(SLACK));
-                assert_eq!(
-                    tight,
-                    walk(&band, &edges, Some(2.0)),
-                    "θ bin {t}, ρ bin {r}"
-                );
-                assert_eq!(tight, walk(&band, &edges, None), "θ bin {t}, ρ bin {r}");
+                let tight = walk(&band, &edges, false);
+                assert_eq!(tight, walk(&band, &edges, true), "θ bin {t}, ρ bin {r}");
                 total += tight.0;
                 // the fixed-point ranges are the float ones give or take a pixel at an
                 // edge, and stay one step word wide

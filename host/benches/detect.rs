@@ -12,8 +12,6 @@
 //! `cargo bench -p snowline --bench detect` — criterion's estimates, then a table of
 //! medians over 400 timed runs of each.
 
-use std::time::Instant;
-
 use criterion::{black_box, Criterion};
 use snowline_core::canny;
 use snowline_core::detect::{self, DetectParams, Detections};
@@ -21,6 +19,10 @@ use snowline_core::gabor;
 use snowline_core::hough::{self, Segments};
 use snowline_core::image::ImageView;
 use snowline_core::ingest::Frame;
+
+#[path = "support/timing.rs"]
+mod timing;
+use timing::median_us;
 
 const W: usize = 340;
 const H: usize = 185;
@@ -227,22 +229,6 @@ fn print_digests(
         }
         println!("digest frame {k}: {h:016x} ({} detections)", out.len());
     }
-}
-
-/// Median wall time of `f` over `n` runs (after 20 warm-up runs), in µs.
-fn median_us(n: usize, mut f: impl FnMut()) -> f64 {
-    for _ in 0..20 {
-        f();
-    }
-    let mut t: Vec<f64> = (0..n)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e6
-        })
-        .collect();
-    t.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    t[n / 2]
 }
 
 fn main() {

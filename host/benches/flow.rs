@@ -23,6 +23,10 @@ use snowline_core::image::ImageView;
 use snowline_core::math;
 use std::path::PathBuf;
 
+#[path = "support/timing.rs"]
+mod timing;
+use timing::median_us;
+
 /// Thread CPU time in nanoseconds, from `/proc/thread-self/schedstat`.
 struct CpuTime(WallTime);
 
@@ -221,25 +225,11 @@ fn run<M: Measurement>(g: &mut BenchmarkGroup<'_, M>) {
     }
 }
 
-/// Median wall time of `f` over `n` runs (after 20 warm-up runs), in µs.
-fn median_us(n: usize, mut f: impl FnMut()) -> f64 {
-    for _ in 0..20 {
-        f();
-    }
-    let mut t: Vec<f64> = (0..n)
-        .map(|_| {
-            let s = std::time::Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e6
-        })
-        .collect();
-    t.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    t[n / 2]
-}
-
 /// `FLOW_TIME=N`: the medians of N timed calls of the full, cached and one-step estimates
 /// on each pair, one line, and exit (a quick run to alternate with another build's; this
 /// machine's speed drifts over seconds, so builds compare only within adjacent runs).
+/// Each cached call's time includes restoring the primed cache (a copy of
+/// `cache_len` u16, a few µs).
 fn quick(n: usize) {
     let mut words = vec![0u32; scratch_words(W, H)];
     let mut bytes = vec![0u8; W * H];

@@ -17,8 +17,8 @@
 //! (x, y), every entry of N is a sum of Gx², GxGy, Gy² times {1, x, y, x², xy, y²}, and
 //! every entry of b of GxGt, GyGt times {1, x, y}. Along a row y is fixed, so the inner
 //! loop keeps 13 running sums (9 for N, 4 for b) plus 2 for diagnostics, in 8 lanes that
-//! the compiler maps onto SIMD registers (one AVX2 register per sum, two SSE2 ones), and the row's sums are spread over the y
-//! monomials once per row. [`naive_pass`] is the deliberately direct reference.
+//! the compiler maps onto SIMD registers (one AVX2 register per sum, two SSE2 ones),
+//! and the row's sums are spread over the y monomials once per row. [`naive_pass`] is the deliberately direct reference.
 
 use super::pyramid::{TAINT, UNIT, VALUE_MASK};
 use crate::geometry::Affine;
